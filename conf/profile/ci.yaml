@@ -1,0 +1,12 @@
+# @package _global_
+# The whole pipeline on one scene in a few minutes on 2 cores: small images, few frames,
+# a bigger chessboard so OpenCV still finds it at this size.
+profile: ci
+resolution:
+  width: 320
+  height: 240
+scan:
+  frames: 36
+  artefacts: false
+  gt_frames: 3
+  board_square_m: 0.05

@@ -1,0 +1,38 @@
+# The pwtf pipeline, one chain per scene. Scenes and profile: pipeline.yaml (a plain `dvc repro`
+# takes no overrides). Parameters: conf/ (Hydra), resolved per stage by the `config` stage into
+# data/config/<scene>/<stage>.yaml, which is each stage's only parameter dependency.
+vars:
+  - pipeline.yaml
+
+stages:
+  config:
+    foreach: ${scenes}
+    do:
+      cmd: python stages/config.py ${item}
+      deps:
+        - conf
+        - pipeline.yaml
+        - pwtf/config.py
+      outs:
+        - data/config/${item}/scan.yaml
+        - data/config/${item}/poses.yaml
+        - data/config/${item}/splat.yaml
+        - data/config/${item}/mesh.yaml
+        - data/config/${item}/segment.yaml
+        - data/config/${item}/twin.yaml
+        - data/config/${item}/plan.yaml
+        - data/config/${item}/score.yaml
+
+  scan:
+    foreach: ${scenes}
+    do:
+      cmd: python stages/scan.py ${item}
+      deps:
+        - data/config/${item}/scan.yaml
+        - stages/scan.py
+        - pwtf/synth
+        - pwtf/tasks
+        - pwtf/board.py
+        - pwtf/geometry.py
+      outs:
+        - data/scenes/${item}

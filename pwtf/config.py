@@ -1,0 +1,233 @@
+"""One source of parameters: Hydra composition over ``conf/`` with structured configs.
+
+``compose(scene, profile, overrides)`` is the only place configs are built. Both entry points use
+it: ``dvc repro`` (through the per-scene ``config`` stage, which writes one resolved file per
+stage holding only the keys that stage reads) and Hydra sweeps (``stages/plan.py --multirun``).
+DVC therefore hashes exactly what each stage reads, after interpolation, and re-runs exactly
+the stages whose inputs changed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from omegaconf import MISSING, DictConfig, OmegaConf
+
+from pwtf.io import StageError, write_text
+
+REPO = Path(__file__).resolve().parents[1]
+CONF_DIR = REPO / "conf"
+PIPELINE_FILE = REPO / "pipeline.yaml"
+
+
+# ----------------------------------------------------------------------------- structured configs
+
+
+@dataclass
+class BoardConfig:
+    inner_cols: int = 7
+    """Inner corners along the board's x axis (one count even, the other odd)."""
+    inner_rows: int = 6
+    """Inner corners along the board's y axis."""
+    square_m: float = 0.03
+    """Square side in metres (the paper's board: 7x10 inner corners of 11.15 mm)."""
+
+
+@dataclass
+class CaptureConfig:
+    video: str = ""
+    """A user's own capture: path to a video file (relative to the repo) ..."""
+    images: str = ""
+    """... or to a folder of images."""
+    robot_base: list[float] = field(default_factory=lambda: [-0.45, 0.0, 0.0])
+    """Robot base position in the table frame (metres) for a user capture."""
+
+
+@dataclass
+class SceneConfig:
+    name: str = MISSING
+    """Scene id; conf/scene/<name>.yaml."""
+    kind: str = "synthetic"
+    """'synthetic' (a pybullet world made by the scan stage) or 'capture' (a user's video)."""
+    task: str = ""
+    """Task name in the registry (synthetic scenes; optional for captures)."""
+    seed: int = 0
+    """Layout seed of a synthetic scene (the paper uses five layouts per task)."""
+    distractors: int = 0
+    """Number of distractor objects added to a synthetic layout."""
+    instruction: str = ""
+    """Free-form instruction; empty means the task's own instruction."""
+    board: BoardConfig = field(default_factory=BoardConfig)
+    capture: CaptureConfig = field(default_factory=CaptureConfig)
+
+
+@dataclass
+class ResolutionConfig:
+    width: int = 640
+    """Scan image width (px); stages that render at scan resolution interpolate this."""
+    height: int = 480
+    """Scan image height (px)."""
+
+
+@dataclass
+class ScanStageConfig:
+    frames: int = 90
+    """Frames in the scan video (the paper's scans: ~200 keyframes from a phone video)."""
+    width: int = "${resolution.width}"  # type: ignore[assignment]
+    """Image width, from ``resolution`` by default."""
+    height: int = "${resolution.height}"  # type: ignore[assignment]
+    """Image height."""
+    fps: int = 30
+    """Video frame rate."""
+    artefacts: bool = True
+    """Sensor noise, motion blur, exposure changes and mild lens distortion."""
+    orbit_radius_m: float = 0.75
+    """Mean distance of the handheld camera from the workspace centre."""
+    height_variation_m: float = 0.08
+    """Amplitude of the camera's height oscillation along the orbit."""
+    jitter_m: float = 0.01
+    """Hand shake: random-walk jitter of the camera position."""
+    gt_frames: int = 6
+    """Frames whose depth and instance masks are exported as ground truth."""
+    board_square_m: float = 0.0
+    """Override the board's square size (0 keeps the scene's; ci makes it bigger for small images)."""
+
+
+@dataclass
+class PwtfConfig:
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    profile: str = "default"
+    """Name of the profile that was applied (ci, default, gpu)."""
+    resolution: ResolutionConfig = field(default_factory=ResolutionConfig)
+    scan: ScanStageConfig = field(default_factory=ScanStageConfig)
+    poses: dict[str, Any] = field(default_factory=dict)
+    splat: dict[str, Any] = field(default_factory=dict)
+    mesh: dict[str, Any] = field(default_factory=dict)
+    segment: dict[str, Any] = field(default_factory=dict)
+    twin: dict[str, Any] = field(default_factory=dict)
+    plan: dict[str, Any] = field(default_factory=dict)
+    score: dict[str, Any] = field(default_factory=dict)
+
+
+STAGE_KEYS: dict[str, tuple[str, ...]] = {
+    "scan": ("scene.name", "scene.kind", "scene.task", "scene.seed", "scene.distractors",
+             "scene.board", "scan"),
+    "poses": ("scene.name", "scene.kind", "scene.board", "scene.capture", "poses"),
+    "splat": ("scene.name", "splat"),
+    "mesh": ("scene.name", "mesh"),
+    "segment": ("scene.name", "scene.task", "scene.instruction", "segment"),
+    "twin": ("scene.name", "scene.capture", "twin"),
+    "plan": ("scene.name", "scene.task", "scene.instruction", "plan"),
+    "score": ("scene.name", "score"),
+}
+"""The keys each stage reads. The config stage writes exactly these to data/config/<scene>/<stage>.yaml,
+which is what DVC hashes for that stage, and the stage reads nothing else."""
+
+
+def _register() -> None:
+    from hydra.core.config_store import ConfigStore
+
+    ConfigStore.instance().store(name="pwtf_schema", node=PwtfConfig)
+
+
+# ----------------------------------------------------------------------------- composition
+
+
+def read_pipeline(path: Path = PIPELINE_FILE) -> dict:
+    """pipeline.yaml: which scenes and which profile a plain ``dvc repro`` runs."""
+    if not path.is_file():
+        raise StageError("config", "pipeline.yaml is missing", path, "restore it from git")
+    data = OmegaConf.to_container(OmegaConf.load(path), resolve=True)
+    for key in ("profile", "scenes"):
+        if key not in data:
+            raise StageError("config", f"pipeline.yaml has no '{key}'", path)
+    data.setdefault("overrides", [])
+    return data
+
+
+def available(group: str, conf_dir: Path = CONF_DIR) -> list[str]:
+    return sorted(p.stem for p in (conf_dir / group).glob("*.yaml"))
+
+
+def compose(scene: str, profile: str | None = None, overrides: list[str] | tuple[str, ...] = (),
+            conf_dir: Path = CONF_DIR) -> DictConfig:
+    """Compose the full, validated config of one scene. Errors name the key or file at fault."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    _register()
+    for group, name in (("scene", scene), ("profile", profile)):
+        if name is not None and name not in available(group, conf_dir):
+            raise StageError("config", f"unknown {group} '{name}' (known: {', '.join(available(group, conf_dir))})",
+                             conf_dir / group, f"add conf/{group}/{name}.yaml or pick a known one")
+    args = [f"scene={scene}"] + ([f"profile={profile}"] if profile else []) + list(overrides)
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(config_dir=str(conf_dir), version_base="1.3"):
+            cfg = hydra_compose(config_name="config", overrides=args)
+        # Re-check against the schema: `+key=...` appends bypass Hydra's own struct check.
+        cfg = OmegaConf.merge(OmegaConf.structured(PwtfConfig), OmegaConf.to_container(cfg))
+        OmegaConf.resolve(cfg)
+    except (HydraException, OmegaConfBaseException) as exc:
+        raise StageError("config", f"bad configuration: {exc}", conf_dir,
+                         "check the key names and types against pwtf/config.py") from exc
+    finally:
+        GlobalHydra.instance().clear()
+    if cfg.scene.name != scene:
+        raise StageError("config", f"conf/scene/{scene}.yaml sets scene.name={cfg.scene.name!r}",
+                         conf_dir / "scene" / f"{scene}.yaml", f"set scene.name: {scene}")
+    if cfg.scene.seed < 0:
+        raise StageError("config", f"scene.seed must be >= 0, got {cfg.scene.seed}",
+                         conf_dir / "scene" / f"{scene}.yaml")
+    return cfg
+
+
+def _select(cfg: DictConfig, keys: tuple[str, ...]) -> dict:
+    out: dict = {}
+    for dotted in keys:
+        value = OmegaConf.select(cfg, dotted, throw_on_missing=True)
+        node = out
+        *parents, leaf = dotted.split(".")
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[leaf] = OmegaConf.to_container(value, resolve=True) if isinstance(value, DictConfig) else value
+    return out
+
+
+def stage_params(cfg: DictConfig, stage: str) -> dict:
+    """The resolved keys that ``stage`` reads (see STAGE_KEYS)."""
+    return _select(cfg, STAGE_KEYS[stage])
+
+
+def write_stage_configs(scene: str, out_dir: Path, pipeline: dict | None = None) -> list[Path]:
+    """The config stage: compose once, write one resolved YAML per stage (atomically)."""
+    pipeline = pipeline or read_pipeline()
+    cfg = compose(scene, pipeline["profile"], pipeline["overrides"])
+    paths = []
+    for stage in STAGE_KEYS:
+        text = OmegaConf.to_yaml(OmegaConf.create(stage_params(cfg, stage)), sort_keys=True)
+        paths.append(write_text(Path(out_dir) / f"{stage}.yaml", text, stage="config"))
+    return paths
+
+
+def load_stage_config(path: str | Path, stage: str) -> DictConfig:
+    """Read a stage's resolved config, re-validated against the structured schema."""
+    path = Path(path)
+    if not path.is_file():
+        raise StageError(stage, "stage config is missing", path,
+                         f"run `dvc repro config@<scene>` (or `python stages/config.py <scene>`)")
+    data = OmegaConf.load(path)
+    schema = OmegaConf.structured(PwtfConfig)
+    try:
+        merged = OmegaConf.merge(schema, data)
+    except Exception as exc:  # noqa: BLE001 - OmegaConf raises several types; all mean the same
+        raise StageError(stage, f"invalid stage config: {exc}", path) from exc
+    # Only the declared keys: reading an undeclared one is an error, not a silent default.
+    cfg = OmegaConf.create(_select(merged, STAGE_KEYS[stage]))
+    OmegaConf.set_struct(cfg, True)
+    return cfg

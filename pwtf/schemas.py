@@ -1,0 +1,401 @@
+"""Artifact schemas shared between stages: typed dataclasses with validating readers.
+
+Each manifest carries ``schema`` (its name) and ``version``. Readers check both and every field's
+type and shape, and name the file and the field that is wrong. Later changes bump the version;
+a reader refuses a version it does not know rather than guessing.
+
+Conventions: see :mod:`pwtf.geometry` (table frame, OpenCV camera-to-world, metres) and
+:mod:`pwtf.board` (the chessboard). Quaternions are (x, y, z, w), as pybullet uses them.
+Relative paths in a manifest are relative to the manifest's own folder.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from pwtf.io import StageError, read_json, write_json
+
+Matrix = list[list[float]]
+
+
+class SchemaError(StageError):
+    pass
+
+
+def _fail(stage, path, where, msg):
+    raise SchemaError(stage, f"{where or '<root>'}: {msg}", path,
+                      "regenerate the file with the stage that writes it (or fix that field)")
+
+
+def _check_matrix(value, rows, cols, where):
+    if (not isinstance(value, list) or len(value) != rows
+            or any(not isinstance(r, list) or len(r) != cols for r in value)):
+        raise ValueError(f"{where}: expected a {rows}x{cols} matrix")
+
+
+def _parse(tp, value, stage, path, where):
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if tp is Any:
+        return value
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for a in args:
+            if a is type(None):
+                continue
+            try:
+                return _parse(a, value, stage, path, where)
+            except SchemaError as exc:
+                errors.append(str(exc))
+        _fail(stage, path, where, f"does not match {tp}: {value!r}")
+    if origin is Literal:
+        if value not in args:
+            _fail(stage, path, where, f"must be one of {list(args)}, got {value!r}")
+        return value
+    if origin is list:
+        if not isinstance(value, list):
+            _fail(stage, path, where, f"expected a list, got {type(value).__name__}")
+        return [_parse(args[0], v, stage, path, f"{where}[{i}]") for i, v in enumerate(value)]
+    if origin is dict:
+        if not isinstance(value, dict):
+            _fail(stage, path, where, f"expected an object, got {type(value).__name__}")
+        return {k: _parse(args[1], v, stage, path, f"{where}.{k}") for k, v in value.items()}
+    if dataclasses.is_dataclass(tp):
+        return from_dict(tp, value, stage, path, where)
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            _fail(stage, path, where, f"expected a finite number, got {value!r}")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            _fail(stage, path, where, f"expected an integer, got {value!r}")
+        return value
+    if tp in (str, bool):
+        if not isinstance(value, tp):
+            _fail(stage, path, where, f"expected {tp.__name__}, got {value!r}")
+        return value
+    raise TypeError(f"unsupported schema type {tp}")
+
+
+def from_dict(cls, data, stage="io", path=None, where=""):
+    """Build dataclass ``cls`` from JSON data, validating every field."""
+    if not isinstance(data, dict):
+        _fail(stage, path, where, f"expected an object for {cls.__name__}")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = set(data) - names
+    if unknown:
+        _fail(stage, path, where, f"unknown field(s) {sorted(unknown)} for {cls.__name__}")
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        sub = f"{where}.{f.name}" if where else f.name
+        if f.name not in data:
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                _fail(stage, path, sub, "required field is missing")
+            continue
+        kwargs[f.name] = _parse(hints[f.name], data[f.name], stage, path, sub)
+    obj = cls(**kwargs)
+    check = getattr(obj, "validate", None)
+    if check is not None:
+        try:
+            check()
+        except ValueError as exc:
+            _fail(stage, path, where, str(exc))
+    return obj
+
+
+def to_dict(obj) -> dict:
+    return dataclasses.asdict(obj)
+
+
+# ----------------------------------------------------------------------------- common parts
+
+
+@dataclass
+class Pose:
+    position: list[float]
+    """x, y, z in metres, table frame."""
+    quaternion: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 1.0])
+    """x, y, z, w."""
+
+    def validate(self):
+        if len(self.position) != 3 or len(self.quaternion) != 4:
+            raise ValueError("pose needs position[3] and quaternion[4] (x, y, z, w)")
+        n = math.sqrt(sum(q * q for q in self.quaternion))
+        if abs(n - 1.0) > 1e-3:
+            raise ValueError(f"quaternion is not unit length (norm {n:.4f})")
+
+
+@dataclass
+class Joint:
+    name: str
+    type: Literal["prismatic", "revolute", "fixed"]
+    axis: list[float]
+    """Unit axis in the parent link frame."""
+    lower: float = 0.0
+    upper: float = 0.0
+    stiffness: float = 0.0
+    """Spring-like return towards ``rest`` (N/m or N·m/rad), applied by the simulator each step."""
+    damping: float = 0.0
+    rest: float = 0.0
+    link: str = ""
+    """Child link name in the URDF."""
+
+
+# ----------------------------------------------------------------------------- cameras.json
+
+
+@dataclass
+class CameraFrame:
+    file: str
+    """Undistorted pinhole image, relative to cameras.json."""
+    c2w: Matrix
+    """Camera-to-world 4x4, OpenCV convention, table frame, metres."""
+    source_index: int = -1
+    """Index of the frame in the source video (-1 if unknown)."""
+
+    def validate(self):
+        _check_matrix(self.c2w, 4, 4, "c2w")
+
+
+@dataclass
+class Cameras:
+    width: int
+    height: int
+    K: Matrix
+    """3x3 pinhole intrinsics shared by all frames (pixel centres at integers)."""
+    frames: list[CameraFrame]
+    schema: Literal["pwtf.cameras"] = "pwtf.cameras"
+    version: Literal[1] = 1
+    frame: Literal["table"] = "table"
+    source: str = ""
+    """Where the poses came from: 'ground_truth', 'sfm', ..."""
+
+    def validate(self):
+        _check_matrix(self.K, 3, 3, "K")
+        if self.width <= 0 or self.height <= 0:
+            raise ValueError("width and height must be positive")
+        if not self.frames:
+            raise ValueError("no frames")
+
+
+# ----------------------------------------------------------------------------- world.json
+
+
+@dataclass
+class Physics:
+    mass: float
+    lateral_friction: float = 0.8
+    spinning_friction: float = 0.001
+    rolling_friction: float = 0.0001
+    restitution: float = 0.0
+    linear_damping: float = 0.04
+    angular_damping: float = 0.04
+
+
+@dataclass
+class WorldObject:
+    name: str
+    """Unique name in the world, e.g. 'cucumber'."""
+    role: str
+    """What the task calls it: 'movable', 'container', 'keyboard', 'distractor', ..."""
+    kind: Literal["movable", "static", "articulated"]
+    urdf: str
+    """URDF (relative to world.json) whose visual meshes carry the textures."""
+    pose: Pose
+    """Pose of the URDF base frame (not the centre of mass)."""
+    physics: Physics
+    mesh: str = ""
+    """Watertight surface mesh (OBJ, relative), in the URDF base frame, for metrics."""
+    joints: list[Joint] = field(default_factory=list)
+    links: dict[str, str] = field(default_factory=dict)
+    """Named parts (e.g. 'spacebar') -> URDF link name."""
+
+
+@dataclass
+class Region:
+    """A static goal region of the task, an axis-aligned box in the table frame."""
+
+    name: str
+    center: list[float]
+    half_extents: list[float]
+
+
+@dataclass
+class RobotSpec:
+    urdf: str = "franka_panda/panda.urdf"
+    """Relative to pybullet_data unless it is a path that exists."""
+    base_pose: Pose = field(default_factory=lambda: Pose([0.0, 0.0, 0.0]))
+    hidden_in_scan: bool = True
+
+
+@dataclass
+class BoardInfo:
+    inner_cols: int
+    inner_rows: int
+    square_m: float
+
+
+@dataclass
+class World:
+    task: str
+    seed: int
+    instruction: str
+    objects: list[WorldObject]
+    robot: RobotSpec
+    board: BoardInfo
+    regions: list[Region] = field(default_factory=list)
+    goal: dict[str, Any] = field(default_factory=dict)
+    """The task's goal specification (which object goes where): the only part an oracle may read."""
+    table_size: list[float] = field(default_factory=lambda: [1.2, 0.9])
+    schema: Literal["pwtf.world"] = "pwtf.world"
+    version: Literal[1] = 1
+
+    def validate(self):
+        names = [o.name for o in self.objects]
+        if len(set(names)) != len(names):
+            raise ValueError(f"object names are not unique: {names}")
+
+
+# ----------------------------------------------------------------------------- twin.json
+
+
+@dataclass
+class View:
+    name: str
+    """'front', 'left', 'right', 'top'."""
+    width: int
+    height: int
+    K: Matrix
+    c2w: Matrix
+
+    def validate(self):
+        _check_matrix(self.K, 3, 3, "K")
+        _check_matrix(self.c2w, 4, 4, "c2w")
+
+
+@dataclass
+class TwinObject:
+    name: str
+    role: str
+    urdf: str
+    """Relative to twin.json."""
+    pose: Pose
+    movable: bool = True
+    mass: float = 0.1
+    lateral_friction: float = 0.9
+    gaussians: str = ""
+    """3DGS-style PLY of this object's Gaussians in object-local coordinates (relative)."""
+    joints: list[Joint] = field(default_factory=list)
+    links: dict[str, str] = field(default_factory=dict)
+
+
+@dataclass
+class Twin:
+    scene: str
+    source: Literal["reconstruction", "ground_truth"]
+    robot: RobotSpec
+    objects: list[TwinObject]
+    background_urdf: str = ""
+    background_gaussians: str = ""
+    regions: list[Region] = field(default_factory=list)
+    views: list[View] = field(default_factory=list)
+    schema: Literal["pwtf.twin"] = "pwtf.twin"
+    version: Literal[1] = 1
+
+
+# ----------------------------------------------------------------------------- episode.json
+
+
+@dataclass
+class CemIteration:
+    iteration: int
+    mean: list[float]
+    std: list[float]
+    picks: list[int]
+    """Index of each group's pick among the scored candidates."""
+
+
+@dataclass
+class PlanStep:
+    index: int
+    subtask: str
+    view: str
+    action: list[float]
+    """7-D: gripper position delta (3, m), rotation delta (3, axis-angle rad), finger (0 open, 1 closed)."""
+    cem: list[CemIteration] = field(default_factory=list)
+    requests: list[str] = field(default_factory=list)
+    """Critic request hashes (keys into the response cache)."""
+    timings_s: dict[str, float] = field(default_factory=dict)
+    success_in_twin: bool = False
+    note: str = ""
+
+
+@dataclass
+class Episode:
+    scene: str
+    method: str
+    critic: str
+    instruction: str
+    seed: int
+    steps: list[PlanStep]
+    subtasks: list[str] = field(default_factory=list)
+    success_in_twin: bool = False
+    critic_verdict: bool | None = None
+    wall_time_s: float = 0.0
+    usage: dict[str, float] = field(default_factory=dict)
+    schema: Literal["pwtf.episode"] = "pwtf.episode"
+    version: Literal[1] = 1
+
+
+# ----------------------------------------------------------------------------- metrics
+
+STAGE_METRICS: dict[str, tuple[str, ...]] = {
+    "scan": ("frames", "width", "height", "board_visible_fraction", "settle_displacement_mm_max"),
+    "poses": ("registered", "total", "registered_fraction", "reprojection_error_px",
+              "alignment_residual_mm", "scale_error_pct"),
+    "splat": ("psnr", "ssim", "num_gaussians", "fit_time_s", "peak_memory_mb"),
+    "mesh": ("num_vertices", "num_faces"),
+    "segment": ("objects",),
+    "twin": ("objects",),
+    "plan": ("steps", "success_in_twin", "wall_time_s"),
+    "score": ("success", "final_progress", "twin_success"),
+}
+"""Keys every stage's metrics.json must contain; ground-truth keys come on top where known."""
+
+
+def check_metrics(stage: str, metrics: dict, path=None) -> dict:
+    missing = [k for k in STAGE_METRICS[stage] if k not in metrics]
+    if missing:
+        _fail(stage, path, "", f"metrics.json lacks {missing}")
+    return metrics
+
+
+_KINDS = {"pwtf.cameras": Cameras, "pwtf.world": World, "pwtf.twin": Twin, "pwtf.episode": Episode}
+
+
+def load(path, cls, stage="io"):
+    """Read and validate a manifest of type ``cls``; errors name the file and the field."""
+    data = read_json(path, stage)
+    expect = cls.__dataclass_fields__["schema"].default
+    if isinstance(data, dict):
+        if data.get("schema") != expect:
+            _fail(stage, path, "schema", f"expected '{expect}', got {data.get('schema')!r}")
+        known = typing.get_args(typing.get_type_hints(cls)["version"])
+        if data.get("version") not in known:
+            raise SchemaError(stage, f"unknown {expect} version {data.get('version')!r} "
+                              f"(this pwtf reads {list(known)})", path,
+                              "re-run the stage that wrote it with this version of pwtf")
+    return from_dict(cls, data, stage, Path(path))
+
+
+def save(path, obj, stage="io"):
+    return write_json(path, to_dict(obj), stage)
