@@ -30,6 +30,9 @@ stages:
       deps:
         - data/config/${item}/scan.yaml
         - stages/scan.py
+        - stages/_stage.py
+        - pwtf/scenes.py
+        - data/captures
         - pwtf/synth
         - pwtf/tasks
         - pwtf/board.py

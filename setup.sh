@@ -24,8 +24,12 @@ fi
 stamp="$VENV/.pwtf-installed"
 if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   echo "[setup] installing pwtf and its pinned dependencies (a few minutes the first time)"
-  "$VENV/bin/python" -m pip install -q --upgrade pip
-  "$VENV/bin/python" -m pip install -q -e ".[dev]"
+  # (the local package mirror prints one harmless warning per package: filtered)
+  set +e
+  "$VENV/bin/python" -m pip install -q -e ".[dev]" 2>&1 | grep -v "is ignored: it is neither"
+  rc=${PIPESTATUS[0]}
+  set -e
+  [ "$rc" -eq 0 ] || { echo "[setup] pip install failed ($rc)" >&2; exit "$rc"; }
   touch "$stamp"
 fi
 # DVC needs a git repository; a copy without one still runs its stages.

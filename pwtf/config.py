@@ -9,6 +9,7 @@ the stages whose inputs changed.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,7 +18,20 @@ from omegaconf import MISSING, DictConfig, OmegaConf
 
 from pwtf.io import StageError, write_text
 
-REPO = Path(__file__).resolve().parents[1]
+
+def project_root() -> Path:
+    """The project a command works on: $PWTF_ROOT, else the current folder if it holds conf/
+    (DVC runs stages from the folder of dvc.yaml), else the checkout pwtf was installed from."""
+    env = os.environ.get("PWTF_ROOT")
+    if env:
+        return Path(env).resolve()
+    cwd = Path.cwd()
+    if (cwd / "conf" / "config.yaml").is_file():
+        return cwd
+    return Path(__file__).resolve().parents[1]
+
+
+REPO = project_root()
 CONF_DIR = REPO / "conf"
 PIPELINE_FILE = REPO / "pipeline.yaml"
 
@@ -113,8 +127,8 @@ class PwtfConfig:
 
 STAGE_KEYS: dict[str, tuple[str, ...]] = {
     "scan": ("scene.name", "scene.kind", "scene.task", "scene.seed", "scene.distractors",
-             "scene.board", "scan"),
-    "poses": ("scene.name", "scene.kind", "scene.board", "scene.capture", "poses"),
+             "scene.instruction", "scene.board", "scene.capture", "scan"),
+    "poses": ("scene.name", "poses"),
     "splat": ("scene.name", "splat"),
     "mesh": ("scene.name", "mesh"),
     "segment": ("scene.name", "scene.task", "scene.instruction", "segment"),
@@ -220,7 +234,7 @@ def load_stage_config(path: str | Path, stage: str) -> DictConfig:
     path = Path(path)
     if not path.is_file():
         raise StageError(stage, "stage config is missing", path,
-                         f"run `dvc repro config@<scene>` (or `python stages/config.py <scene>`)")
+                         "run `dvc repro config@<scene>` (or `python stages/config.py <scene>`)")
     data = OmegaConf.load(path)
     schema = OmegaConf.structured(PwtfConfig)
     try:

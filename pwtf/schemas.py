@@ -265,6 +265,33 @@ class World:
             raise ValueError(f"object names are not unique: {names}")
 
 
+# ----------------------------------------------------------------------------- scene.json
+
+
+@dataclass
+class SceneManifest:
+    """data/scenes/<S>/scene.json: what every stage after `scan` knows of a scene, synthetic or not."""
+
+    name: str
+    kind: Literal["synthetic", "capture"]
+    instruction: str
+    board: BoardInfo
+    robot: RobotSpec
+    video: str = ""
+    """The scan video, relative to scene.json ('' when the capture is an image folder)."""
+    images: str = ""
+    """A folder of images, relative to scene.json ('' for a video)."""
+    task: str = ""
+    ground_truth: str = ""
+    """Folder of the ground truth (synthetic scenes only; only metrics and scoring read it)."""
+    schema: Literal["pwtf.scene"] = "pwtf.scene"
+    version: Literal[1] = 1
+
+    def validate(self):
+        if bool(self.video) == bool(self.images):
+            raise ValueError("exactly one of 'video' and 'images' must be set")
+
+
 # ----------------------------------------------------------------------------- twin.json
 
 
