@@ -1,0 +1,1 @@
+"""Capture: video or photo folder -> keyframes (sharpness, spacing)."""
