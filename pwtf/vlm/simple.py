@@ -140,10 +140,12 @@ class OracleCritic(BaseCritic):
         if query.call == "pick_best":
             return self._pick_best(query.outcomes), {}
         if query.call == "choose_view":
-            allowed = [v for v in query.names if v != query.forbidden]
-            with self._lock:
-                name = allowed[self._view_turn % len(allowed)]
-                self._view_turn += 1
+            with self._lock:  # next view in the list, skipping the forbidden one
+                while True:
+                    name = query.names[self._view_turn % len(query.names)]
+                    self._view_turn += 1
+                    if name != query.forbidden:
+                        break
             return ViewChoice(name, reasoning="critic: oracle (views in rotation)"), {}
         if query.call == "current_subtask":
             return SubtaskChoice(0, reasoning="critic: oracle (constructor default)"), {}
