@@ -1,0 +1,89 @@
+"""A typed snapshot of a simulated scene: what success criteria and progress functions may read.
+
+Criteria see only a :class:`SceneState` and the task's goal, never the simulator, so the same
+functions judge the ground-truth world and a reconstructed twin.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import pybullet as p
+
+
+@dataclass
+class ObjectState:
+    position: list[float]
+    """URDF base frame origin, table frame, metres (not the centre of mass)."""
+    quaternion: list[float]
+    """x, y, z, w."""
+
+
+@dataclass
+class Contact:
+    a: str
+    b: str
+    """Names of the two bodies, sorted; the Franka is 'robot'."""
+    force: float
+    """Summed normal force over the pair's contact points, newtons."""
+    penetration: float
+    """Deepest penetration among the pair's points, metres (0 when only touching)."""
+
+
+@dataclass
+class RobotState:
+    ee_position: list[float]
+    """panda_grasptarget origin (between the fingertips), table frame."""
+    ee_quaternion: list[float]
+    gripper_width: float
+    """Distance between the fingers, metres."""
+    joints: list[float] = field(default_factory=list)
+    """The seven arm joint positions, radians."""
+
+
+@dataclass
+class SceneState:
+    objects: dict[str, ObjectState]
+    joints: dict[str, float] = field(default_factory=dict)
+    """'object/joint' -> position (m or rad)."""
+    contacts: list[Contact] = field(default_factory=list)
+    robot: RobotState | None = None
+
+    def touching(self, a: str, b: str, min_force: float = 0.0) -> bool:
+        x, y = sorted((a, b))
+        return any(c.a == x and c.b == y and c.force >= min_force for c in self.contacts)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def base_pose(client: int, body: int) -> tuple[np.ndarray, np.ndarray]:
+    """URDF base frame pose: pybullet reports the centre-of-mass frame, so undo the inertial offset."""
+    pos, quat = p.getBasePositionAndOrientation(body, physicsClientId=client)
+    local = p.getDynamicsInfo(body, -1, physicsClientId=client)[3:5]
+    inv_pos, inv_quat = p.invertTransform(local[0], local[1])
+    pos, quat = p.multiplyTransforms(pos, quat, inv_pos, inv_quat)
+    return np.asarray(pos), np.asarray(quat)
+
+
+def capture(lw) -> SceneState:
+    """Snapshot a :class:`pwtf.synth.world.LoadedWorld` (or anything with the same fields)."""
+    cid = lw.client
+    objects = {}
+    for name, body in lw.bodies.items():
+        pos, quat = base_pose(cid, body)
+        objects[name] = ObjectState(pos.tolist(), quat.tolist())
+    joints = {key: float(p.getJointState(b, j, physicsClientId=cid)[0]) for key, (b, j) in lw.joints.items()}
+    names = lw.names()
+    pairs: dict[tuple[str, str], Contact] = {}
+    for c in p.getContactPoints(physicsClientId=cid):
+        na, nb = names.get(c[1]), names.get(c[2])
+        if na is None or nb is None or na == nb:
+            continue
+        a, b = sorted((na, nb))
+        ct = pairs.setdefault((a, b), Contact(a, b, 0.0, 0.0))
+        ct.force += float(c[9])
+        ct.penetration = max(ct.penetration, float(-c[8]))
+    robot = lw.robot.state() if lw.robot is not None else None
+    return SceneState(objects=objects, joints=joints, contacts=list(pairs.values()), robot=robot)
