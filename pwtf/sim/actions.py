@@ -1,0 +1,215 @@
+"""The planner's 7-D action and its simulated execution (one rollout).
+
+An action is ``(dx, dy, dz, rx, ry, rz, finger)`` in physical units: a gripper-position delta in
+metres and an axis-angle rotation delta in radians, both in the table frame, and a finger command
+in [0, 1] (< 0.5 open, >= 0.5 closed). :data:`ACTION_SCALE` holds the paper code's bounds; CEM
+samples inside them (:func:`clip_action`).
+
+:func:`execute` restores a saved state, solves IK for the target grasp-point pose (inside the joint
+limits), interpolates the joint targets over ``hold_steps`` simulation steps, then holds the goal for
+``settle_steps``. It stops early (``truncated``) when an arm link touches the scene above
+``contact_force`` newtons, when the hand presses static scenery (the table) above
+``hand_static_force``, or when a joint comes within ``joint_margin`` of a limit. Execution is
+deterministic: the same state and action give the same result in any process.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pybullet as p
+
+from pwtf.sim.robot import ARM, FINGER_OPEN, FINGERS
+from pwtf.tasks.state import RobotState, SceneState, capture
+
+ACTION_SCALE = np.array([0.1, 0.1, 0.1, 0.2, 0.2, 0.2])
+"""Bounds of |dx|, |dy|, |dz| (m) and |rx|, |ry|, |rz| (rad) per step (the paper code's)."""
+ACTION_DIM = 7
+ARM_LINKS = tuple(range(8))
+"""panda_link1 .. panda_link8: the arm proper (hand = 8, fingers = 9, 10, grasp target = 11)."""
+HAND_LINKS = (8, 9, 10)
+
+
+@dataclass
+class ActionConfig:
+    """How one action is simulated."""
+
+    hold_steps: int = 30
+    """Simulation steps over which the joint targets are interpolated to the IK goal."""
+    settle_steps: int = 20
+    """Steps holding the goal afterwards."""
+    contact_force: float = 0.1
+    """An arm link (not hand or fingers) touching anything but the robot above this (N) truncates."""
+    hand_static_force: float = 30.0
+    """The hand or fingers pressing static scenery (the table) above this (N) truncates."""
+    joint_margin: float = 0.05
+    """Truncate when an arm joint is within this of a limit (rad)."""
+    finger_force: float = 40.0
+    """Finger motor force, N."""
+    position_gain: float = 0.3
+    """Arm position-control gain (pybullet positionGain)."""
+    check_every: int = 2
+    """Check contacts and limits every this many steps (1 = every step)."""
+
+
+@dataclass
+class RolloutResult:
+    """What one simulated action produced."""
+
+    action: list[float]
+    state: SceneState
+    """Scene after the action (or at truncation): object poses by name, joints, contacts, robot."""
+    truncated: bool = False
+    reason: str = ""
+    """Why it was truncated: 'arm_contact:<body>', 'hand_static:<body>', 'joint_limit:<j>', 'ik'."""
+    grasped: str | None = None
+    """Name of the body between both fingers at the end, if any."""
+    steps: int = 0
+    """Simulation steps run."""
+    trajectory: list[list[float]] = field(default_factory=list)
+    """Per simulation step: 7 arm joint targets + 2 finger targets."""
+    ee_target: list[float] = field(default_factory=list)
+    """Commanded grasp-point position, table frame."""
+    timings_s: dict[str, float] = field(default_factory=dict)
+    """'ik', 'step', 'capture' seconds."""
+    image: np.ndarray | None = None
+    """Rendered future (filled by the rollout runner when asked)."""
+
+    @property
+    def objects(self):
+        return self.state.objects
+
+    @property
+    def robot(self) -> RobotState | None:
+        return self.state.robot
+
+    def outcome(self) -> dict:
+        """JSON-ready summary handed to critics that read simulator outcomes (the oracle)."""
+        d = self.state.to_dict()
+        d.update(truncated=self.truncated, reason=self.reason, grasped=self.grasped)
+        return d
+
+
+def clip_action(a) -> np.ndarray:
+    """Clip a 7-D action to the bounds: deltas to ±ACTION_SCALE, finger to [0, 1]."""
+    a = np.asarray(a, float).reshape(ACTION_DIM)
+    out = a.copy()
+    out[:6] = np.clip(a[:6], -ACTION_SCALE, ACTION_SCALE)
+    out[6] = np.clip(a[6], 0.0, 1.0)
+    return out
+
+
+def target_pose(ee_pos, ee_quat, action) -> tuple[np.ndarray, np.ndarray]:
+    """Target grasp-point pose: position + delta; rotation delta applied in the table frame."""
+    a = clip_action(action)
+    pos = np.asarray(ee_pos) + a[:3]
+    angle = float(np.linalg.norm(a[3:6]))
+    if angle < 1e-9:
+        return pos, np.asarray(ee_quat)
+    dq = p.getQuaternionFromAxisAngle((a[3:6] / angle).tolist(), angle)
+    _, quat = p.multiplyTransforms([0, 0, 0], dq, [0, 0, 0], list(ee_quat))
+    return pos, np.asarray(quat)
+
+
+def _finger_target(action) -> float:
+    return 0.0 if action[6] >= 0.5 else FINGER_OPEN
+
+
+def _check(tw, cfg: ActionConfig, static: set[int]) -> str:
+    robot = tw.robot
+    cid = tw.client
+    names = tw.lw.names()
+    for c in p.getContactPoints(bodyA=robot.body, physicsClientId=cid):
+        other = c[2]
+        if other == robot.body:
+            continue
+        link, force = c[3], c[9]
+        if link in ARM_LINKS and force > cfg.contact_force:
+            return f"arm_contact:{names.get(other, other)}"
+        if link in HAND_LINKS and other in static and force > cfg.hand_static_force:
+            return f"hand_static:{names.get(other, other)}"
+    q = robot.arm_q()
+    near = np.minimum(q - robot.lower, robot.upper - q)
+    if np.any(near < cfg.joint_margin):
+        return f"joint_limit:{int(np.argmin(near))}"
+    return ""
+
+
+def static_bodies(tw) -> set[int]:
+    return {tw.lw.bodies[o.name] for o in tw.lw.world.objects if o.kind == "static"}
+
+
+def execute(tw, state_id: int | None, action, cfg: ActionConfig | None = None) -> RolloutResult:
+    """Simulate ``action`` in twin world ``tw`` from pybullet state ``state_id``.
+
+    ``state_id`` None continues from the current simulator state. The world is left in the state
+    after the action, so an executed action can be saved with ``p.saveState``.
+    """
+    cfg = cfg or ActionConfig()
+    cid = tw.client
+    robot = tw.robot
+    a = clip_action(action)
+    if state_id is not None:
+        p.restoreState(stateId=state_id, physicsClientId=cid)
+    t0 = time.perf_counter()
+    ee_pos, ee_quat = robot.ee_pose()
+    pos, quat = target_pose(ee_pos, ee_quat, a)
+    q0 = robot.arm_q()
+    q_goal = robot.ik(pos, quat)
+    t_ik = time.perf_counter() - t0
+    finger = _finger_target(a)
+    for f in FINGERS:
+        p.setJointMotorControl2(
+            robot.body,
+            f,
+            p.POSITION_CONTROL,
+            targetPosition=finger,
+            force=cfg.finger_force,
+            physicsClientId=cid,
+        )
+    static = static_bodies(tw)
+    gains = [cfg.position_gain] * 7
+    forces = robot.max_force.tolist()
+    traj: list[list[float]] = []
+    reason = ""
+    steps = 0
+    total = cfg.hold_steps + cfg.settle_steps
+    t1 = time.perf_counter()
+    for k in range(1, total + 1):
+        s = min(1.0, k / max(cfg.hold_steps, 1))
+        q = q0 + (q_goal - q0) * s
+        p.setJointMotorControlArray(
+            robot.body,
+            ARM,
+            p.POSITION_CONTROL,
+            targetPositions=q.tolist(),
+            forces=forces,
+            positionGains=gains,
+            physicsClientId=cid,
+        )
+        tw.lw.step(1)
+        steps += 1
+        traj.append([float(v) for v in q] + [finger, finger])
+        if k % cfg.check_every == 0 or k == total:
+            reason = _check(tw, cfg, static)
+            if reason:
+                break
+    t_step = time.perf_counter() - t1
+    t2 = time.perf_counter()
+    state = capture(tw.lw)
+    body = robot.grasped()
+    grasped = tw.lw.names().get(body) if body is not None else None
+    t_cap = time.perf_counter() - t2
+    return RolloutResult(
+        action=a.tolist(),
+        state=state,
+        truncated=bool(reason),
+        reason=reason,
+        grasped=grasped,
+        steps=steps,
+        trajectory=traj,
+        ee_target=pos.tolist(),
+        timings_s={"ik": t_ik, "step": t_step, "capture": t_cap},
+    )

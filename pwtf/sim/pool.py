@@ -1,0 +1,212 @@
+"""Rollouts of many candidate actions from one state: serially or in a pool of worker processes.
+
+Every runner (worker process or the serial path) loads the twin once, keeps its own pybullet
+client, and simulates each candidate from the same starting state. The starting state travels as a
+``.bullet`` file (``p.saveBullet``): a runner restores it once per new file, snapshots it in memory
+and restores that snapshot before every candidate. Serial and pooled runs execute the same code
+on identically loaded twins, so they give identical results (tested).
+
+>>> with make_runner("twin.json", workers=2) as runner:           # doctest: +SKIP
+...     results = runner.run("state.bullet", actions, view=view, size=128)
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pybullet as p
+
+from pwtf.schemas import View
+from pwtf.sim.actions import ActionConfig, RolloutResult, execute
+from pwtf.sim.render import tiny_render
+
+RenderFn = Callable[..., np.ndarray]
+"""``(tw, view, size) -> uint8 (size, size, 3)``; module-level so worker processes can import it."""
+
+
+@dataclass
+class PoolConfig:
+    """How rollouts are parallelised."""
+
+    workers: int = 2
+    """Worker processes; 0 = serial in this process."""
+    start_method: str = "spawn"
+    """multiprocessing start method: 'spawn' (safe with pybullet clients open) or 'fork' (faster start)."""
+    chunks_per_worker: int = 2
+    """Candidates are sent in contiguous chunks; more chunks balance load, fewer cut overhead."""
+
+
+class Runner:
+    """One twin, one pybullet client: simulates candidates from a state file."""
+
+    def __init__(self, twin_json, action_cfg: ActionConfig | None = None, render_fn: RenderFn = tiny_render):
+        from pwtf.twin.load import load
+
+        self.tw = load(twin_json)
+        self.action_cfg = action_cfg or ActionConfig()
+        self.render_fn = render_fn
+        self._state_file: str | None = None
+        self._state_mtime: float | None = None
+        self._state_id: int | None = None
+
+    def use_state(self, state_file: str | os.PathLike | None) -> int:
+        """Restore ``state_file`` (None = the twin as loaded) and return its in-memory snapshot."""
+        if state_file is None:
+            return self.tw.state_id
+        key, mtime = str(state_file), os.stat(state_file).st_mtime_ns
+        if key != self._state_file or mtime != self._state_mtime:
+            if self._state_id is not None:
+                p.removeState(self._state_id, physicsClientId=self.tw.client)
+            p.restoreState(fileName=key, physicsClientId=self.tw.client)
+            self._state_id = p.saveState(physicsClientId=self.tw.client)
+            self._state_file, self._state_mtime = key, mtime
+        return self._state_id
+
+    def run(
+        self, state_file, actions, view: View | None = None, size: int = 128, render_truncated: bool = False
+    ) -> list[RolloutResult]:
+        sid = self.use_state(state_file)
+        out = []
+        for a in np.asarray(actions, float).reshape(-1, 7):
+            r = execute(self.tw, sid, a, self.action_cfg)
+            if view is not None and (render_truncated or not r.truncated):
+                t = time.perf_counter()
+                r.image = self.render_fn(self.tw, view, size)
+                r.timings_s["render"] = time.perf_counter() - t
+            out.append(r)
+        return out
+
+    def close(self) -> None:
+        self.tw.close()
+
+
+# ----------------------------------------------------------------------------- worker processes
+
+_RUNNER: Runner | None = None
+
+
+def _init_worker(twin_json, action_cfg, render_fn) -> None:
+    global _RUNNER
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    _RUNNER = Runner(twin_json, action_cfg, render_fn)
+
+
+def _run_chunk(args) -> list[RolloutResult]:
+    assert _RUNNER is not None
+    return _RUNNER.run(*args)
+
+
+def _ready(_: int) -> int:
+    return os.getpid()
+
+
+class SerialRunner:
+    """The serial path: a :class:`Runner` in this process behind the pool's interface."""
+
+    workers = 0
+
+    def __init__(self, twin_json, action_cfg=None, render_fn: RenderFn = tiny_render):
+        self.runner = Runner(twin_json, action_cfg, render_fn)
+
+    def run(self, state_file, actions, view=None, size=128, render_truncated=False) -> list[RolloutResult]:
+        return self.runner.run(state_file, actions, view, size, render_truncated)
+
+    def close(self) -> None:
+        self.runner.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class RolloutPool:
+    """Worker processes, each holding one loaded twin."""
+
+    def __init__(
+        self, twin_json, cfg: PoolConfig | None = None, action_cfg=None, render_fn: RenderFn = tiny_render
+    ):
+        self.cfg = cfg or PoolConfig()
+        if self.cfg.workers < 1:
+            raise ValueError("RolloutPool needs workers >= 1 (use SerialRunner for 0)")
+        self.workers = self.cfg.workers
+        ctx = mp.get_context(self.cfg.start_method)
+        self._pool = ctx.Pool(
+            self.workers, initializer=_init_worker, initargs=(str(Path(twin_json)), action_cfg, render_fn)
+        )
+        # Wait until every worker has loaded its twin, so timings exclude start-up.
+        self._pool.map(_ready, range(self.workers), chunksize=1)
+
+    def run(self, state_file, actions, view=None, size=128, render_truncated=False) -> list[RolloutResult]:
+        actions = np.asarray(actions, float).reshape(-1, 7)
+        n = len(actions)
+        if n == 0:
+            return []
+        k = max(1, min(n, self.workers * self.cfg.chunks_per_worker))
+        bounds = np.linspace(0, n, k + 1).astype(int)
+        sf = None if state_file is None else str(state_file)
+        jobs = [
+            (sf, actions[a:b], view, size, render_truncated) for a, b in zip(bounds[:-1], bounds[1:]) if b > a
+        ]
+        out: list[RolloutResult] = []
+        for chunk in self._pool.map(_run_chunk, jobs, chunksize=1):
+            out.extend(chunk)
+        return out
+
+    def close(self) -> None:
+        self._pool.close()
+        self._pool.join()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def make_runner(
+    twin_json,
+    workers: int = 0,
+    action_cfg: ActionConfig | None = None,
+    render_fn: RenderFn = tiny_render,
+    start_method: str = "spawn",
+):
+    """A :class:`SerialRunner` (``workers`` 0) or a :class:`RolloutPool`."""
+    if workers <= 0:
+        return SerialRunner(twin_json, action_cfg, render_fn)
+    return RolloutPool(
+        twin_json, PoolConfig(workers=workers, start_method=start_method), action_cfg, render_fn
+    )
+
+
+def save_state_file(tw, path) -> Path:
+    """Write the twin's current simulator state to ``path`` (a .bullet file) for the runners."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    p.saveBullet(str(tmp), physicsClientId=tw.client)
+    os.replace(tmp, path)
+    return path
+
+
+def results_equal(a: Sequence[RolloutResult], b: Sequence[RolloutResult]) -> bool:
+    """Same outcomes: object poses, joints, robot state, truncation, grasp, trajectory."""
+    if len(a) != len(b):
+        return False
+    for x, y in zip(a, b):
+        if (
+            x.state.to_dict() != y.state.to_dict()
+            or x.truncated != y.truncated
+            or x.reason != y.reason
+            or x.grasped != y.grasped
+            or x.trajectory != y.trajectory
+        ):
+            return False
+    return True

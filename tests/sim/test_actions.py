@@ -1,0 +1,76 @@
+"""One simulated action: deltas, truncation, grasp, determinism."""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from pwtf.sim.actions import clip_action, execute
+from pwtf.tasks.state import capture
+from pwtf.twin.load import load
+
+
+@pytest.fixture(scope="module")
+def tw(spacebar_twin):
+    t = load(spacebar_twin[1])
+    yield t
+    t.close()
+
+
+@pytest.mark.parametrize("delta", [(0.1, 0, 0), (0, -0.08, 0), (0, 0, -0.1), (0.05, 0.05, 0.05)])
+def test_action_moves_gripper_by_delta(tw, delta):
+    p.restoreState(tw.state_id, physicsClientId=tw.client)
+    start = np.array(tw.robot.ee_pose()[0])
+    r = execute(tw, tw.state_id, list(delta) + [0, 0, 0, 0])
+    assert not r.truncated
+    moved = np.array(r.state.robot.ee_position) - start
+    assert np.linalg.norm(moved - np.array(delta)) < 0.005
+    assert len(r.trajectory) == 50 and all(len(q) == 9 for q in r.trajectory)
+
+
+def test_rotation_delta_in_table_frame(tw):
+    r = execute(tw, tw.state_id, [0, 0, 0, 0, 0, 0.2, 0])
+    p.restoreState(tw.state_id, physicsClientId=tw.client)
+    q0 = tw.robot.ee_pose()[1]
+    R0 = np.array(p.getMatrixFromQuaternion(q0)).reshape(3, 3)
+    R1 = np.array(p.getMatrixFromQuaternion(r.state.robot.ee_quaternion)).reshape(3, 3)
+    Rz = R1 @ R0.T  # the delta, applied on the left (table frame)
+    assert abs(np.arctan2(Rz[1, 0], Rz[0, 0]) - 0.2) < 0.02
+
+
+def test_deterministic_and_clipped(tw):
+    a = [0.3, -0.02, -0.07, 0.5, 0.1, 0.0, 0.9]
+    assert clip_action(a)[0] == pytest.approx(0.1) and clip_action(a)[3] == pytest.approx(0.2)
+    r1, r2 = execute(tw, tw.state_id, a), execute(tw, tw.state_id, a)
+    assert r1.state.to_dict() == r2.state.to_dict() and r1.trajectory == r2.trajectory
+
+
+def test_driving_into_the_table_is_truncated(tw):
+    p.restoreState(tw.state_id, physicsClientId=tw.client)
+    results = [execute(tw, None, [0, 0, -0.1, 0, 0, 0, 0]) for _ in range(6)]
+    truncated = [r for r in results if r.truncated]
+    assert truncated, [r.state.robot.ee_position for r in results]
+    first = truncated[0]
+    assert first.steps < 50
+    assert first.reason.split(":")[0] in ("hand_static", "arm_contact", "joint_limit")
+    assert first.state.robot.ee_position[2] > -0.01
+
+
+def test_close_on_cucumber_reports_grasp(cucumber_twin):
+    from pwtf.sim.robot import down_quat
+
+    tw = load(cucumber_twin[1])
+    try:
+        c = capture(tw.lw).objects["cucumber"]
+        yaw = p.getEulerFromQuaternion(c.quaternion)[2]
+        # Scripted approach with the robot's own controller, then one 'close' action in place.
+        tw.robot.move_to((c.position[0], c.position[1], 0.15), down_quat(yaw))
+        tw.robot.move_to((c.position[0], c.position[1], max(c.position[2], 0.018)), speed=0.06)
+        r = execute(tw, None, [0, 0, 0, 0, 0, 0, 1])
+        assert r.grasped == "cucumber", r.state.contacts
+        assert r.state.touching("cucumber", "robot")
+        open_r = execute(tw, tw.state_id, [0, 0, 0, 0, 0, 0, 1])
+        assert open_r.grasped is None
+    finally:
+        tw.close()
