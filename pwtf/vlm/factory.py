@@ -23,7 +23,7 @@ class CriticConfig:
     """``openai`` (any chat-completions server), ``oracle`` (argmax of the planner's score
     function) or ``random`` (uniform, seeded: the negative control)."""
     cache_dir: str | None = None
-    """Folder of the response cache; ``None`` = no cache."""
+    """Folder of the response cache; ``None`` = no cache (``oracle`` is never cached)."""
     cache_mode: str = "read_write"
     """``read_write``, ``replay`` (misses are errors) or ``off``."""
     seed: int = 0
@@ -43,7 +43,7 @@ class CriticConfig:
     def from_dict(cls, data: Mapping[str, Any]) -> CriticConfig:
         """Build from a plain mapping (e.g. ``OmegaConf.to_container(cfg.critic)``); unknown keys
         are errors."""
-        data = dict(data)
+        data = _plain(data)
         _check_keys(cls, data)
         if isinstance(data.get("openai"), Mapping):
             _check_keys(OpenAIConfig, data["openai"])
@@ -52,6 +52,15 @@ class CriticConfig:
             _check_keys(Defaults, data["defaults"])
             data["defaults"] = Defaults(**data["defaults"])
         return cls(**data)
+
+
+def _plain(data: Mapping[str, Any]) -> dict[str, Any]:
+    """A plain dict of ``data`` (OmegaConf nodes are resolved and converted)."""
+    from omegaconf import DictConfig, OmegaConf
+
+    if isinstance(data, DictConfig):
+        return OmegaConf.to_container(data, resolve=True)  # type: ignore[return-value]
+    return dict(data)
 
 
 def _check_keys(cls: type, data: Mapping[str, Any]) -> None:
@@ -66,7 +75,9 @@ def make_critic(
 ) -> BaseCritic:
     """The configured critic, wrapped in the response cache when ``cache_dir`` is set.
 
-    ``score_fn`` (outcome -> progress) is required for the ``oracle`` backend.
+    ``score_fn`` (outcome -> progress) is required for the ``oracle`` backend. The oracle is not
+    cached (its answers depend on ``score_fn``, which cannot be hashed, and cost nothing); wrap it
+    in :class:`~pwtf.vlm.cache.CachedCritic` by hand if an episode must be replayed without it.
     """
     if not isinstance(cfg, CriticConfig):
         cfg = CriticConfig.from_dict(cfg)
@@ -79,6 +90,6 @@ def make_critic(
         if score_fn is None:
             raise ValueError("the oracle critic needs score_fn (the task's progress measure)")
         critic = OracleCritic(score_fn, cfg.defaults)
-    if cfg.cache_dir is not None and cfg.cache_mode != "off":
+    if cfg.cache_dir is not None and cfg.cache_mode != "off" and cfg.backend != "oracle":
         critic = CachedCritic(critic, ResponseCache(cfg.cache_dir, cfg.cache_mode))
     return critic

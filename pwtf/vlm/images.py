@@ -36,13 +36,13 @@ def encode_png(image: Image, compress_level: int = 1) -> bytes:
     from PIL import Image as PILImage
 
     buf = io.BytesIO()
-    PILImage.fromarray(check_image(image), mode="RGB").save(buf, format="PNG", compress_level=compress_level)
+    PILImage.fromarray(check_image(image)).save(buf, format="PNG", compress_level=compress_level)
     return buf.getvalue()
 
 
-def png_data_url(image: Image) -> str:
+def png_data_url(image: Image, compress_level: int = 1) -> str:
     """``data:image/png;base64,...`` URL of ``image``, as chat-completions servers accept."""
-    return "data:image/png;base64," + base64.b64encode(encode_png(image)).decode("ascii")
+    return "data:image/png;base64," + base64.b64encode(encode_png(image, compress_level)).decode("ascii")
 
 
 def decode_data_url(url: str) -> np.ndarray:

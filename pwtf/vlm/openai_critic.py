@@ -63,6 +63,9 @@ class OpenAIConfig:
     """Requests in flight at once in ``pick_best_many`` (one per candidate group)."""
     max_reasks: int = 5
     """Re-asks after an unparsable answer before the call's recorded default is used."""
+    png_compress_level: int = 1
+    """zlib level of the PNG images sent (0-9). Not part of the cache key: the key hashes pixels.
+    1 is fast; higher levels shrink uploads by ~10 % at 2x the encoding time."""
     on_error: str = "raise"
     """After the retries are spent: ``raise`` a VLMError, or ``fallback`` to the call's default
     (recorded with ``fallback=True`` and the error in the transcript)."""
@@ -74,18 +77,20 @@ class OpenAIConfig:
             raise ValueError(
                 f"max_tokens_param must be max_tokens or max_completion_tokens, not {self.max_tokens_param!r}"
             )
+        if not 0 <= self.png_compress_level <= 9:
+            raise ValueError(f"png_compress_level must be 0..9, not {self.png_compress_level}")
         if self.max_retries < 0 or self.max_reasks < 0 or self.concurrency < 1:
             raise ValueError("max_retries and max_reasks must be >= 0 and concurrency >= 1")
 
 
-def to_wire(messages: list[dict[str, Any]]) -> list[dict[str, Any]]:
+def to_wire(messages: list[dict[str, Any]], compress_level: int = 1) -> list[dict[str, Any]]:
     """Messages with array images replaced by PNG data URLs (chat-completions format)."""
     out = []
     for message in messages:
         content = message["content"]
         if isinstance(content, list):
             content = [
-                {"type": "image_url", "image_url": {"url": png_data_url(p["image"])}}
+                {"type": "image_url", "image_url": {"url": png_data_url(p["image"], compress_level)}}
                 if p.get("type") == "image"
                 else p
                 for p in content
@@ -238,7 +243,7 @@ class OpenAICritic(BaseCritic):
     # -- one critic call with re-asks -----------------------------------------------------------
     def answer(self, query: Query, key: str) -> tuple[Result, Record]:
         spec = CALLS[query.call]
-        wire = to_wire(build_messages(query))
+        wire = to_wire(build_messages(query), self.config.png_compress_level)
         exchanges: list[dict[str, Any]] = []
         for ask in range(self.config.max_reasks + 1):
             t0 = time.monotonic()

@@ -3,6 +3,9 @@ scores simulator outcomes with the task's own progress measure)."""
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
+import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -50,6 +53,20 @@ class Defaults:
     """Answer of ``confirm_release``."""
     success: bool = False
     """Answer of ``judge_success``."""
+
+
+def outcome_digest(outcomes: Sequence[Any]) -> str:
+    """sha256 of the outcomes' JSON (dataclasses are expanded). Outcomes that cannot be written
+    as JSON get a random digest, so a cached oracle answer is never reused for them."""
+    items = [
+        dataclasses.asdict(o) if dataclasses.is_dataclass(o) and not isinstance(o, type) else o
+        for o in outcomes
+    ]
+    try:
+        text = dumps(items)
+    except (TypeError, ValueError):
+        return f"uncacheable-{uuid.uuid4().hex}"
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
 def _default_answer(critic: str, defaults: Defaults, q: Query) -> Result:
@@ -131,10 +148,7 @@ class OracleCritic(BaseCritic):
     def request_extra(self, query: Query) -> dict[str, Any] | None:
         if query.outcomes is None:
             return None
-        try:
-            return {"outcomes": dumps(list(query.outcomes))}
-        except (TypeError, ValueError):
-            return {"outcomes": repr(list(query.outcomes))}
+        return {"outcomes": outcome_digest(query.outcomes)}
 
     def answer(self, query: Query, key: str) -> tuple[Result, Record]:
         if query.call == "pick_best":

@@ -216,3 +216,26 @@ def test_concurrent_writers_threads_and_processes(tmp_path):
     assert len(jsons) == 5
     for p in jsons:
         assert json.loads(p.read_text())["key"] == p.stem
+
+
+def test_oracle_outcome_digest_is_stable_and_distinct():
+    from dataclasses import dataclass
+
+    from pwtf.vlm.simple import outcome_digest
+
+    @dataclass
+    class State:
+        position: list[float]
+        arr: np.ndarray
+
+    a = [State([0.1, 0.2], np.arange(3.0))]
+    assert outcome_digest(a) == outcome_digest([State([0.1, 0.2], np.arange(3.0))])
+    assert outcome_digest(a) != outcome_digest([State([0.1, 0.2000001], np.arange(3.0))])
+    assert outcome_digest([object()]) != outcome_digest([object()])  # never a false hit
+
+
+def test_png_compression_setting_does_not_change_the_key(make_critic_for, tmp_path):
+    with FakeVLM() as server:
+        a = cached(make_critic_for(server, png_compress_level=0), tmp_path).pick_best(INSTR, SUB, group(2))
+        b = cached(make_critic_for(server, png_compress_level=9), tmp_path).pick_best(INSTR, SUB, group(2))
+    assert a == b and len(server.received) == 1

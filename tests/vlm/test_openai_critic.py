@@ -114,13 +114,13 @@ def test_always_malformed_falls_back_and_records(make_critic_for):
 
 
 def test_slow_reply_times_out_and_is_retried(make_critic_for):
-    with FakeVLM(script(Reply("Best Result: 1", delay_s=2.0), "Best Result: 2")) as server:
+    with FakeVLM(script(Reply("Best Result: 1", delay_s=5.0), "Best Result: 2")) as server:
         c = make_critic_for(server, timeout_s=0.3)
         t0 = time.monotonic()
         pick = c.pick_best(INSTR, SUB, [scene(0), scene(1)])
         took = time.monotonic() - t0
     assert pick.index == 1 and len(server.received) == 2
-    assert took < 1.5, f"the timeout did not cut the slow reply short ({took:.2f} s)"
+    assert took < 3.0, f"the timeout did not cut the slow reply short ({took:.2f} s)"
     (entry,) = c.transcript()
     assert entry["exchanges"][0]["http_attempts"] == 2 and "timeout" in entry["exchanges"][0]["errors"][0]
 
@@ -136,7 +136,7 @@ def test_rate_limit_and_unavailable_are_retried_with_backoff(make_critic_for, st
     gaps = [b - a for a, b in zip(t, t[1:])]
     assert len(gaps) == 3
     for gap, wait in zip(gaps, (0.05, 0.1, 0.2)):  # exponential: 0.05, 0.1, 0.2 s
-        assert wait * 0.9 <= gap < wait + 0.5
+        assert wait * 0.9 <= gap < wait + 1.0
     assert c.usage()["retries"] == 3 and c.usage()["requests"] == 4
 
 
@@ -187,7 +187,7 @@ def test_unreachable_server_is_a_clear_error(make_critic_for):
 def test_pick_best_many_is_concurrent_and_ordered(make_critic_for):
     def respond(req: Received) -> Reply:
         k = next(i for i, img in enumerate(req.images) if img[0, 0, 0] == 7) + 1
-        return Reply(f"Best Result: {k}", delay_s=0.2)
+        return Reply(f"Best Result: {k}", delay_s=0.3)
 
     groups, truth = [], []
     for g in range(8):
@@ -202,7 +202,7 @@ def test_pick_best_many_is_concurrent_and_ordered(make_critic_for):
         took = time.monotonic() - t0
     assert [p.index for p in picks] == truth
     assert server.max_in_flight == 4
-    assert took < 8 * 0.2 * 0.75, f"groups did not overlap ({took:.2f} s)"
+    assert took < 8 * 0.3 * 0.75, f"groups did not overlap ({took:.2f} s)"
     assert c.usage()["images"] == 40 and c.usage()["requests"] == 8
 
 

@@ -129,3 +129,18 @@ def test_factory(tmp_path):
         CriticConfig(cache_mode="sometimes")
     for critic in (o, c, RandomCritic()):
         assert isinstance(critic, Critic)
+
+
+def test_factory_accepts_omegaconf_and_skips_caching_the_oracle(tmp_path):
+    from omegaconf import OmegaConf
+
+    node = OmegaConf.create({"backend": "random", "seed": 5, "defaults": {"movable": ["cup"]}})
+    r = make_critic(node)
+    assert isinstance(r, RandomCritic) and r.seed == 5 and r.defaults.movable == ["cup"]
+    assert type(r.defaults.movable) is list
+    o = make_critic({"backend": "oracle", "cache_dir": str(tmp_path)}, score_fn=score)
+    assert isinstance(o, OracleCritic)
+    structured = OmegaConf.to_object(
+        OmegaConf.merge(OmegaConf.structured(CriticConfig), {"backend": "random"})
+    )
+    assert isinstance(make_critic(structured), RandomCritic)
