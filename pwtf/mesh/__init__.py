@@ -1,0 +1,1 @@
+"""TSDF fusion of depth maps into the scene mesh, cleanup, workspace crop and surface metrics."""
