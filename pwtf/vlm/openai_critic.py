@@ -207,6 +207,9 @@ class OpenAICritic(BaseCritic):
                 last_exc = exc
                 kind = "timeout" if isinstance(exc, openai.APITimeoutError) else "connection error"
                 errors.append(self._redact(f"{kind} after {time.monotonic() - start:.2f} s: {exc}"[:300]))
+            except (openai.APIError, ValueError) as exc:  # a 200 reply that is not a chat completion
+                errors.append(self._redact(f"bad response ({type(exc).__name__}): {exc}"[:300]))
+                raise self._failure(errors, retryable=False) from None
             else:
                 usage = resp.usage
                 tokens = {
@@ -269,7 +272,7 @@ class OpenAICritic(BaseCritic):
                     {"role": "assistant", "content": text or ""},
                     {
                         "role": "user",
-                        "content": f"Your answer could not be used: {exc}. Reply again, ending with the required line.",
+                        "content": f"Your answer could not be used: {exc}. Reply again: keep the reasoning short and end with the required line.",
                     },
                 ]
                 continue

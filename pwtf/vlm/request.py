@@ -28,7 +28,7 @@ from pwtf.vlm.protocol import (
 )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Query:
     """One critic call with its inputs, independent of the backend that answers it."""
 

@@ -28,6 +28,7 @@ class Reply:
     status: int = 200
     delay_s: float = 0.0
     headers: dict[str, str] = field(default_factory=dict)
+    raw: bytes | None = None  # sent as the body as is (status 200), for broken servers
 
 
 @dataclass
@@ -170,7 +171,9 @@ class FakeVLM:
             reply = self.responder(req)
             if reply.delay_s:
                 time.sleep(reply.delay_s)
-            if reply.status == 200:
+            if reply.raw is not None:
+                self._send_raw(handler, reply.raw)
+            elif reply.status == 200:
                 self._send(handler, 200, completion(reply.text, self.model), reply.headers)
             else:
                 self._send(
@@ -179,6 +182,14 @@ class FakeVLM:
         finally:
             with self._lock:
                 self.in_flight -= 1
+
+    @staticmethod
+    def _send_raw(handler: BaseHTTPRequestHandler, data: bytes) -> None:
+        handler.send_response(200)
+        handler.send_header("content-type", "application/json")
+        handler.send_header("content-length", str(len(data)))
+        handler.end_headers()
+        handler.wfile.write(data)
 
     @staticmethod
     def _send(

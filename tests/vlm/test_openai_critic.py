@@ -254,3 +254,17 @@ def test_import_without_openai_package():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "OK True"
+
+
+def test_reply_that_is_not_json_is_a_clear_error(make_critic_for):
+    with FakeVLM(script(Reply(raw=b"<html>proxy error</html>"))) as server:
+        c = make_critic_for(server)
+        with pytest.raises(VLMError, match="bad response"):
+            c.pick_best(INSTR, SUB, [scene(0)])
+
+
+def test_reply_without_content_is_reasked(make_critic_for):
+    empty = Reply(raw=b'{"choices": [{"index": 0, "message": {"role": "assistant", "content": null}}]}')
+    with FakeVLM(script(empty, "Best Result: 2")) as server:
+        pick = make_critic_for(server).pick_best(INSTR, SUB, [scene(0), scene(1)])
+    assert pick.index == 1 and len(server.received) == 2
