@@ -42,7 +42,7 @@ class AlignConfig:
     """... or this fraction of the median camera-to-board distance, whichever is larger."""
     seed: int = 0
     """RANSAC seed."""
-    known_distance: tuple[int, int, float] | None = None
+    known_distance: list[float] | None = None
     """Without a board: (source_index_a, source_index_b, metres) between two camera centres sets
     the scale; None leaves the scale arbitrary (a warning goes into metrics)."""
 
@@ -265,7 +265,7 @@ def no_board_transform(
         "no chessboard: the scale is ARBITRARY (not metres) and the frame is not the table frame",
     )
     if known_distance is not None:
-        a, b, metres = known_distance
+        a, b, metres = int(known_distance[0]), int(known_distance[1]), float(known_distance[2])
         by_src = {source_index[n]: m for n, m in sfm_c2w.items()}
         if a in by_src and b in by_src:
             d = np.linalg.norm(by_src[a][:3, 3] - by_src[b][:3, 3])

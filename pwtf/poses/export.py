@@ -274,25 +274,59 @@ def main(
     return metrics
 
 
+def undistort_points(corners: np.ndarray, camera, K: np.ndarray) -> np.ndarray:
+    """OpenCV pixel coordinates in a raw (distorted) keyframe -> the undistorted pinhole image ``K``."""
+    xy = camera.cam_from_img(np.asarray(corners, np.float64) + 0.5)  # COLMAP pixel centres at +0.5
+    return xy * np.diag(K)[:2] + K[:2, 2]
+
+
+def _board_error(spec, seen: int, registered, need: int, src) -> StageError:
+    if spec is None:
+        return StageError(
+            STAGE,
+            "no chessboard given, and the stage requires one",
+            src,
+            "give the scene's chessboard spec, or set poses.align.require_board=false",
+        )
+    what = f"chessboard seen in {seen} frame{'' if seen == 1 else 's'}"
+    if registered is not None:
+        what += f" ({registered[0]} of them registered, {registered[1]} with a usable pose)"
+    return StageError(
+        STAGE,
+        f"{what}, need {need}",
+        src,
+        f"keep the whole {spec.inner_cols}x{spec.inner_rows}-corner board (with its white border) in view in "
+        f"more frames, closer and sharper (squares >= ~25 px), and check that the scene config's board size "
+        f"matches the print; or set poses.align.require_board=false to accept an arbitrary frame and scale",
+    )
+
+
 def _run(cfg, src, spec, tmp, work, gt, timings, warnings) -> dict:
     raw = work / "keyframes"
     with _timer(timings, "keyframes"):
         kfs = extract_keyframes(src, raw, cfg.keyframes)
     names = [k.file for k in kfs]
     by_name = {k.file: k for k in kfs}
+    total = len(names)
+
+    # The board is looked for first, on the raw keyframes: a scan without it fails in seconds,
+    # not after SfM. Corners are later undistorted with the SfM camera (no re-detection).
+    raw_corners: dict[str, np.ndarray] = {}
+    if spec is not None:
+        with _timer(timings, "detect_board"):
+            raw_corners = alignlib.detect_boards({n: raw / n for n in names}, spec)
+        log.info("chessboard found in %d of %d keyframes", len(raw_corners), total)
+    if cfg.align.require_board and len(raw_corners) < cfg.align.min_board_frames:
+        raise _board_error(spec, len(raw_corners), None, cfg.align.min_board_frames, src)
 
     res = sfmlib.run(raw, names, work / "sfm", cfg.sfm)
     for k, v in res.timings_s.items():
         timings[k] = round(v, 3)
     rec = res.reconstruction
-    n_reg, total = rec.num_reg_images(), len(names)
-    if n_reg < max(cfg.min_registered, cfg.min_registered_fraction * total):
-        raise StageError(
-            STAGE,
-            f"registered {n_reg} of {total} frames (need {max(cfg.min_registered, int(np.ceil(cfg.min_registered_fraction * total)))})",
-            src,
-            sfmlib._advice(),
-        )
+    n_reg = rec.num_reg_images()
+    need = max(cfg.min_registered, int(np.ceil(cfg.min_registered_fraction * total)))
+    if n_reg < need:
+        raise StageError(STAGE, f"registered {n_reg} of {total} frames (need {need})", src, sfmlib._advice())
 
     with _timer(timings, "undistort"):
         und, und_dir = undistort(rec, raw, work)
@@ -304,33 +338,19 @@ def _run(cfg, src, spec, tmp, work, gt, timings, warnings) -> dict:
     sfm_c2w = {img.name: c2w_of(img) for img in images}
 
     with _timer(timings, "align"):
-        corners = {}
-        if spec is not None:
-            corners = alignlib.detect_boards({n: und_dir / n for n in sfm_c2w}, spec)
+        dist_cam = next(iter(rec.cameras.values()))
+        corners = {n: undistort_points(c, dist_cam, K) for n, c in raw_corners.items() if n in sfm_c2w}
         poses = alignlib.board_poses(corners, K, spec, cfg.align.pnp_max_error_px) if corners else []
         if len(poses) >= cfg.align.min_board_frames:
             sim, am = alignlib.align_to_board(sfm_c2w, poses, cfg.align)
             aligned = {n: sim.c2w(m) for n, m in sfm_c2w.items()}
-            am.update(
-                alignlib.board_checks(
-                    [p for p in poses if p.name not in am["board_outliers"]], aligned, K, spec
-                )
-            )
+            good = [p for p in poses if p.name not in am["board_outliers"]]
+            am.update(alignlib.board_checks(good, aligned, K, spec))
             if am["board_outliers"]:
                 warnings.append(f"board poses disagreeing with SfM (not used): {am['board_outliers']}")
         elif cfg.align.require_board:
-            what = "no board given" if spec is None else f"chessboard seen in {len(corners)} frame(s)"
-            if len(corners) != len(poses):
-                what += f", {len(poses)} with a usable pose"
-            raise StageError(
-                STAGE,
-                f"{what}, need {cfg.align.min_board_frames}",
-                src,
-                f"keep the whole {spec.inner_cols}x{spec.inner_rows} board (with its white border) in view in "
-                "several frames, closer and sharper, and check the board size in the scene config; or set "
-                "poses.align.require_board=false to accept an arbitrary frame"
-                if spec is not None
-                else "give the scene's chessboard spec, or set poses.align.require_board=false",
+            raise _board_error(
+                spec, len(raw_corners), (len(corners), len(poses)), cfg.align.min_board_frames, src
             )
         else:
             pts = np.array([p.xyz for p in und.points3D.values()]).reshape(-1, 3)
@@ -360,7 +380,6 @@ def _run(cfg, src, spec, tmp, work, gt, timings, warnings) -> dict:
         write_ply(tmp / "points.ply", xyz, rgb)
 
     registered = {img.name for img in images}
-    dist_cam = next(iter(rec.cameras.values()))
     metrics = {
         "registered": len(registered),
         "total": total,
@@ -370,7 +389,7 @@ def _run(cfg, src, spec, tmp, work, gt, timings, warnings) -> dict:
         "scale_error_pct": am.get("scale_error_pct"),
         "frame": "table" if am.get("warning") is None else "arbitrary",
         **{k: v for k, v in am.items() if k not in ("alignment_residual_mm", "scale_error_pct", "warning")},
-        "board_detected": len(corners),
+        "board_detected": len(raw_corners),
         "num_points": len(xyz),
         "matcher": res.matcher,
         "camera_model": dist_cam.model_name if hasattr(dist_cam, "model_name") else str(dist_cam.model),

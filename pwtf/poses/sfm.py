@@ -57,6 +57,8 @@ class SfmConfig:
     """SIFT peak threshold (lower = more features on weak texture)."""
     max_image_size: int = 1600
     """SIFT works on images downscaled to this longest side."""
+    first_octave: int = -1
+    """SIFT first octave: -1 upsamples the image 2x (more small features, ~3x slower), 0 does not."""
     min_num_matches: int = 15
     """Verified matches for an image pair to count."""
     init_num_trials: int = 200
@@ -85,7 +87,7 @@ SFM_PRESETS: dict[str, SfmConfig] = {
     "video": SfmConfig(),
     "photos": SfmConfig(matcher="exhaustive", temporal_check=False),
     "phone": SfmConfig(camera_model="OPENCV"),
-    "fast": SfmConfig(max_num_features=4096, max_image_size=800, overlap=6),
+    "fast": SfmConfig(max_num_features=4096, max_image_size=800, overlap=6, first_octave=0),
 }
 """Named SfM configurations: 'video' (default), 'photos' (unordered set), 'phone' (OPENCV
 distortion, video), 'fast' (fewer features, smaller images)."""
@@ -116,6 +118,7 @@ def extract(database: Path, image_dir: Path, names: list[str], cfg: SfmConfig) -
     opts.max_image_size = cfg.max_image_size
     opts.sift.max_num_features = cfg.max_num_features
     opts.sift.peak_threshold = cfg.peak_threshold
+    opts.sift.first_octave = cfg.first_octave
     pycolmap.extract_features(
         database,
         image_dir,
