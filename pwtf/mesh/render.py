@@ -23,13 +23,20 @@ def preview_camera(mesh: trimesh.Trimesh, width: int, height: int):
     return K, geometry.look_at(eye, centre)
 
 
-def render_vertices(mesh: trimesh.Trimesh, width: int = 640, height: int = 480, splat: int = 2) -> np.ndarray:
-    """(H, W, 3) uint8 image of the mesh from :func:`preview_camera`; white background."""
+def render_vertices(
+    mesh: trimesh.Trimesh, width: int = 640, height: int = 480, splat: int | None = None
+) -> np.ndarray:
+    """(H, W, 3) uint8 image of the mesh from :func:`preview_camera`; white background.
+
+    ``splat``: square size in pixels drawn per vertex; None sizes it from the projected edge length."""
     img = np.full((height, width, 3), 255, np.uint8)
     if len(mesh.vertices) == 0:
         return img
     K, c2w = preview_camera(mesh, width, height)
     uv, z = geometry.project(np.asarray(mesh.vertices), K, c2w)
+    if splat is None:
+        edge = float(np.median(mesh.edges_unique_length)) if len(mesh.faces) else 0.0
+        splat = int(np.clip(np.ceil(1.5 * edge * K[0, 0] / max(float(np.median(z)), 1e-6)), 1, 8))
     colors = np.asarray(mesh.visual.vertex_colors)[:, :3].astype(np.float64)
     view = c2w[:3, 3] - np.asarray(mesh.vertices)
     view /= np.linalg.norm(view, axis=1, keepdims=True) + 1e-12

@@ -140,14 +140,19 @@ def _fuse_voxelblockgrid(frames, K, cfg: MeshConfig, depth_trunc: float):
     Kv = np.asarray(K, dtype=np.float64).copy()
     Kv[:2, 2] += VBG_PIXEL_OFFSET
     intr = o3c.Tensor(Kv)
+    integrated = 0
     for depth, color, c2w in frames:
+        if not np.any(depth > 0):
+            continue  # open3d aborts on a frame that touches no block
+        integrated += 1
         extr = o3c.Tensor(np.linalg.inv(c2w).astype(np.float64))
         d_img = o3d.t.geometry.Image(o3c.Tensor(depth))
         c_img = o3d.t.geometry.Image(o3c.Tensor(color.astype(np.float32) / 255.0))
         blocks = vbg.compute_unique_block_coordinates(d_img, intr, extr, 1.0, depth_trunc, 1.0)
         vbg.integrate(blocks, d_img, c_img, intr, intr, extr, 1.0, depth_trunc, cfg.sdf_trunc_m / cfg.voxel_m)
-    mesh = vbg.extract_triangle_mesh().to_legacy()
-    return mesh
+    if integrated == 0:
+        return o3d.geometry.TriangleMesh()
+    return vbg.extract_triangle_mesh().to_legacy()
 
 
 def _fuse_uniform(frames, K, cfg: MeshConfig, depth_trunc: float, width: int, height: int):
