@@ -122,7 +122,6 @@ class OpenAICritic(BaseCritic):
         self.concurrency = self.config.concurrency
         self._client_obj: Any = None
         self._client_lock = threading.Lock()
-        self._secret: str | None = None
 
     def __repr__(self) -> str:
         return f"OpenAICritic(model={self.config.model!r}, base_url={self.config.base_url!r})"
@@ -150,14 +149,15 @@ class OpenAICritic(BaseCritic):
                             fix=f"export {self.config.api_key_env}=... or point base_url at a local server",
                         )
                     key = "no-key"  # local servers ignore it; the client insists on a value
-                self._secret = key
                 self._client_obj = openai.OpenAI(
                     api_key=key, base_url=self.config.base_url, timeout=self.config.timeout_s, max_retries=0
                 )
             return self._client_obj
 
     def _redact(self, text: str) -> str:
-        return text.replace(self._secret, "***") if self._secret and self._secret != "no-key" else text
+        """``text`` with the API key (should a server echo it) masked; the key is not kept here."""
+        key = os.environ.get(self.config.api_key_env)
+        return text.replace(key, "***") if key else text
 
     # -- one HTTP exchange with retries ---------------------------------------------------------
     def _wait_s(self, attempt: int, exc: Exception | None) -> float:

@@ -50,6 +50,19 @@ class Received:
         return content if isinstance(content, str) else content[0]["text"]
 
 
+H, W = 24, 32
+
+
+def scene(seed: int, marker: bool = False) -> np.ndarray:
+    """A small noisy grey image; ``marker`` plants a red 6x6 square."""
+    rng = np.random.default_rng(seed)
+    img = rng.integers(60, 180, size=(H, W, 3), dtype=np.uint8)
+    img[..., 0] = np.minimum(img[..., 0], 150)  # no stray strong reds
+    if marker:
+        img[8:14, 10:16] = (255, 0, 0)
+    return img
+
+
 def decode_images(body: dict[str, Any]) -> tuple[list[np.ndarray], list[str]]:
     """Images (in order) and the text label right before each one."""
     images, labels = [], []

@@ -12,8 +12,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
-from conftest import scene
-from fake_vlm import FakeVLM, Reply, script
+from fake_vlm import FakeVLM, Reply, scene, script
 from PIL import Image
 
 from pwtf.vlm import CachedCritic, CacheMissError, CriticConfig, RandomCritic, ResponseCache, make_critic
@@ -201,7 +200,7 @@ def test_concurrent_writers_threads_and_processes(tmp_path):
         list(pool.map(lambda k: c.pick_best(INSTR, SUB, group(k % 5)), range(40)))
     code = (
         "import sys; sys.path.insert(0, sys.argv[2])\n"
-        "from conftest import scene\n"
+        "from fake_vlm import scene\n"
         "from pwtf.vlm import CachedCritic, ResponseCache, RandomCritic\n"
         "c = CachedCritic(RandomCritic(0), ResponseCache(sys.argv[1]))\n"
         "for r in range(30):\n"

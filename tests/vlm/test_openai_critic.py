@@ -8,8 +8,7 @@ import sys
 import time
 
 import pytest
-from conftest import H, W, scene
-from fake_vlm import FakeVLM, Received, Reply, script
+from fake_vlm import FakeVLM, H, Received, Reply, W, scene, script
 
 from pwtf.vlm import BestPick, VLMError
 
@@ -268,3 +267,14 @@ def test_reply_without_content_is_reasked(make_critic_for):
     with FakeVLM(script(empty, "Best Result: 2")) as server:
         pick = make_critic_for(server).pick_best(INSTR, SUB, [scene(0), scene(1)])
     assert pick.index == 1 and len(server.received) == 2
+
+
+def test_echoed_key_is_masked_in_errors(make_critic_for, monkeypatch):
+    secret = "sk-echo-77aa0f1e"
+    monkeypatch.setenv("PWTF_ECHO_KEY", secret)
+    with FakeVLM(script(Reply(f"Incorrect API key provided: {secret}", status=401))) as server:
+        c = make_critic_for(server, api_key_env="PWTF_ECHO_KEY")
+        with pytest.raises(VLMError) as err:
+            c.pick_best(INSTR, SUB, [scene(0)])
+    assert secret not in str(err.value) and "***" in str(err.value)
+    assert secret not in repr(vars(c))

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from conftest import scene
+from fake_vlm import scene
 
 from pwtf.vlm.prompts import SECTIONS, TemplateError, load_template, parse_template, template_names
 from pwtf.vlm.request import CALLS, Query, build_messages

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import scene
+from fake_vlm import scene
 
 from pwtf.vlm import (
     BestPick,
