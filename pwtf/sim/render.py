@@ -39,3 +39,8 @@ def tiny_render(tw, view: View, size: int = 128) -> np.ndarray:
         physicsClientId=tw.client,
     )
     return np.asarray(rgba, np.uint8).reshape(size, size, 4)[..., :3].copy()
+
+
+def blank_render(tw, view: View, size: int = 128) -> np.ndarray:
+    """A black image: for critics that ignore images (the oracle) when render time matters."""
+    return np.zeros((size, size, 3), np.uint8)

@@ -1,0 +1,309 @@
+"""The MPC loop: per step choose the subtask and the view, run CEM, execute the final mean.
+
+Everything happens in the twin: rollouts in the runner's copies (:mod:`pwtf.sim.pool`), the
+executed action in this process's twin, restored from the same state file, so the executed step
+is exactly the simulated rollout of the mean. Success is judged on the twin's state by the task's
+criterion; the goal specification (never any object state) is the only thing read from the ground
+truth, and twin objects are mapped onto the goal's names by role (:func:`role_name_map`).
+
+Outputs in ``out_dir``: ``episode.json`` (:class:`pwtf.schemas.Episode`), ``actions.json`` (the
+executed 7-D actions) and ``trajectory.json`` (joint targets with gripper commands per control
+step, 240 Hz).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pybullet as p
+
+from pwtf import schemas
+from pwtf.io import write_json
+from pwtf.plan.cem import CemConfig, cem
+from pwtf.schemas import Episode, PlanStep, Twin, World
+from pwtf.sim.actions import ACTION_SCALE, ActionConfig, RolloutResult, execute
+from pwtf.sim.pool import RenderFn, make_runner, save_state_file
+from pwtf.sim.render import tiny_render
+from pwtf.synth.world import TIME_STEP
+from pwtf.tasks.state import Contact, ObjectState, RobotState, SceneState, capture
+
+
+@dataclass
+class MpcConfig:
+    """The planning loop."""
+
+    max_steps: int = 30
+    """Executed steps before giving up (the paper's budget)."""
+    time_budget_s: float = 0.0
+    """Stop starting new steps after this wall time (the paper: 300 s); 0 = no limit."""
+    workers: int = 0
+    """Rollout worker processes (0 = serial in this process)."""
+    start_method: str = "spawn"
+    """multiprocessing start method of the worker pool."""
+    seed: int = 0
+    """Seeds CEM sampling; the same seed, twin and critic give the same episode."""
+    context_size: int = 128
+    """Size of the current-state images shown for subtask and view choice."""
+    cem: CemConfig = field(default_factory=CemConfig)
+    action: ActionConfig = field(default_factory=ActionConfig)
+    warm_start: bool = False
+    """Start each step's CEM at the previous executed action (default: zero motion)."""
+
+
+# ----------------------------------------------------------------------------- name mapping, oracle
+
+
+def role_name_map(world: World, twin: Twin) -> dict[str, str]:
+    """Twin object name -> ground-truth name: same name, else the unique twin object of the role."""
+    twin_names = {o.name for o in twin.objects}
+    out = {}
+    for o in world.objects:
+        if o.name in twin_names:
+            out[o.name] = o.name
+            continue
+        same = [t.name for t in twin.objects if t.role == o.role and t.name not in out]
+        if len(same) == 1:
+            out[same[0]] = o.name
+    return out
+
+
+def rename_state(state: SceneState, names: Mapping[str, str]) -> SceneState:
+    """``state`` with twin names replaced by ground-truth names (joints 'obj/joint' too)."""
+
+    def n(x: str) -> str:
+        return names.get(x, x)
+
+    def j(key: str) -> str:
+        obj, _, rest = key.partition("/")
+        return f"{n(obj)}/{rest}" if rest else n(obj)
+
+    return SceneState(
+        objects={n(k): v for k, v in state.objects.items()},
+        joints={j(k): v for k, v in state.joints.items()},
+        contacts=[Contact(*sorted((n(c.a), n(c.b))), c.force, c.penetration) for c in state.contacts],
+        robot=state.robot,
+    )
+
+
+def state_from_outcome(d: Mapping[str, Any]) -> SceneState:
+    """Inverse of :meth:`RolloutResult.outcome` (the part a SceneState holds)."""
+    return SceneState(
+        objects={k: ObjectState(**v) for k, v in d["objects"].items()},
+        joints=dict(d.get("joints", {})),
+        contacts=[Contact(**c) for c in d.get("contacts", [])],
+        robot=RobotState(**d["robot"]) if d.get("robot") else None,
+    )
+
+
+def oracle_score_fn(task, goal: dict, names: Mapping[str, str] | None = None) -> Callable[[Any], float]:
+    """outcome (dict or :class:`RolloutResult`) -> the task's progress on the simulated state."""
+    names = dict(names or {})
+
+    def score(outcome) -> float:
+        state = outcome.state if isinstance(outcome, RolloutResult) else state_from_outcome(outcome)
+        return float(task.progress(rename_state(state, names), goal))
+
+    score.__qualname__ = f"progress[{task.name}]"
+    return score
+
+
+# ----------------------------------------------------------------------------- the loop
+
+
+def _context(tw, render_fn: RenderFn, size: int) -> dict[str, np.ndarray]:
+    return {v.name: render_fn(tw, v, size) for v in tw.twin.views}
+
+
+def run_episode(
+    twin_json,
+    critic,
+    task,
+    goal: dict,
+    out_dir,
+    cfg: MpcConfig | None = None,
+    instruction: str | None = None,
+    scene: str = "",
+    names: Mapping[str, str] | None = None,
+    render_fn: RenderFn = tiny_render,
+    method: str = "pwtf",
+) -> Episode:
+    """Plan and execute in the twin until the task's success criterion holds or the budget ends.
+
+    ``task`` is a :class:`pwtf.tasks.Task`, ``goal`` its goal specification, ``names`` the
+    twin -> goal name map (identity by default). Writes episode.json, actions.json and
+    trajectory.json under ``out_dir`` and returns the episode.
+    """
+    from pwtf.twin.load import load
+
+    cfg = cfg or MpcConfig()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    instruction = instruction or task.instruction
+    names = dict(names or {})
+    t_start = time.perf_counter()
+    rng = np.random.default_rng(cfg.seed)
+    tw = load(twin_json)
+    runner = make_runner(twin_json, cfg.workers, cfg.action, render_fn, cfg.start_method)
+    states_dir = out_dir / "states"
+    steps: list[PlanStep] = []
+    executed: list[dict] = []
+    trajectory: list[list[float]] = []
+    traj_step: list[int] = []
+    success = False
+    try:
+        p.restoreState(stateId=tw.state_id, physicsClientId=tw.client)
+        state_file = save_state_file(tw, states_dir / "state_000.bullet")
+        views = [v.name for v in tw.twin.views]
+        ctx = _context(tw, render_fn, cfg.context_size)
+        dec = critic.decompose(instruction, list(ctx.values()))
+        subtasks = list(dec.items) or [instruction]
+        prev_view: str | None = None
+        prev_action = None
+        for k in range(cfg.max_steps):
+            if cfg.time_budget_s and time.perf_counter() - t_start > cfg.time_budget_s:
+                break
+            timings: dict[str, float] = {}
+            requests = [dec.request_hash] if k == 0 and dec.request_hash else []
+            t0 = time.perf_counter()
+            if k > 0:
+                ctx = _context(tw, render_fn, cfg.context_size)
+            timings["context_render"] = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            st = critic.current_subtask(instruction, subtasks, list(ctx.values()))
+            subtask = subtasks[min(max(st.index, 0), len(subtasks) - 1)]
+            forbidden = prev_view if len(views) > 1 else None
+            vc = critic.choose_view(instruction, subtask, ctx, forbidden=forbidden)
+            view_name = (
+                vc.name
+                if vc.name in views and vc.name != forbidden
+                else next(v for v in views if v != forbidden)
+            )
+            timings["choose"] = time.perf_counter() - t0
+            requests += [r.request_hash for r in (st, vc) if r.request_hash]
+            init = prev_action if (cfg.warm_start and prev_action is not None) else None
+            if init is None:
+                init = np.zeros(7)
+                init[6] = 1.0 if tw.robot.gripper_width() < 0.07 and tw.robot.grasped() is not None else 0.0
+            res = cem(
+                runner, state_file, critic, instruction, subtask, tw.view(view_name), cfg.cem, rng, init
+            )
+            for key, v in res.timings_s.items():
+                timings[f"cem_{key}"] = v
+            # Execute the final mean from the same state the rollouts started from.
+            t0 = time.perf_counter()
+            p.restoreState(fileName=str(state_file), physicsClientId=tw.client)
+            done = execute(tw, None, res.action, cfg.action)
+            timings["execute"] = time.perf_counter() - t0
+            state_file = save_state_file(tw, states_dir / f"state_{k + 1:03d}.bullet")
+            trajectory += done.trajectory
+            traj_step += [k] * len(done.trajectory)
+            twin_state = rename_state(capture(tw.lw), names)
+            success = bool(task.success(twin_state, goal))
+            progress = float(task.progress(twin_state, goal))
+            executed.append(
+                dict(
+                    step=k,
+                    action=res.action,
+                    finger_closed=bool(res.action[6] >= 0.5),
+                    truncated=done.truncated,
+                    reason=done.reason,
+                    grasped=done.grasped,
+                    progress_in_twin=progress,
+                )
+            )
+            note = f"progress_in_twin={progress:.4f} rollouts={res.rollouts} truncated={res.truncated}"
+            if done.truncated:
+                note += f" executed_truncated={done.reason}"
+            steps.append(
+                PlanStep(
+                    index=k,
+                    subtask=subtask,
+                    view=view_name,
+                    action=res.action,
+                    cem=res.iterations,
+                    requests=requests + res.requests,
+                    timings_s=timings,
+                    success_in_twin=success,
+                    note=note,
+                )
+            )
+            prev_view, prev_action = view_name, res.action
+            if success:
+                break
+    finally:
+        runner.close()
+        tw.close()
+    usage = {k: float(v) for k, v in critic.usage().items()}
+    episode = Episode(
+        scene=scene,
+        method=method,
+        critic=critic.critic_name,
+        instruction=instruction,
+        seed=cfg.seed,
+        steps=steps,
+        subtasks=subtasks,
+        success_in_twin=success,
+        wall_time_s=time.perf_counter() - t_start,
+        usage=usage,
+    )
+    schemas.save(out_dir / "episode.json", episode, stage="plan")
+    write_json(
+        out_dir / "actions.json",
+        {
+            "format": "7-D: dx, dy, dz (m), rx, ry, rz (axis-angle rad, table frame), finger (>=0.5 closed)",
+            "scale": ACTION_SCALE.tolist(),
+            "actions": executed,
+        },
+        stage="plan",
+    )
+    write_json(
+        out_dir / "trajectory.json",
+        {
+            "dt": TIME_STEP,
+            "columns": [f"panda_joint{i}" for i in range(1, 8)] + ["finger_joint1", "finger_joint2"],
+            "gripper": "finger targets in metres: 0.0 closed, 0.04 open",
+            "targets": trajectory,
+            "plan_step": traj_step,
+        },
+        stage="plan",
+    )
+    return episode
+
+
+def plan(
+    twin_json,
+    world_json,
+    out_dir,
+    critic_cfg,
+    cfg: MpcConfig | None = None,
+    scene: str = "",
+    render_fn: RenderFn = tiny_render,
+) -> Episode:
+    """The plan stage's entry point: reads the task name, instruction and goal (only) from the
+    ground-truth world.json, builds the critic (the oracle gets the task's progress as its score)
+    and runs the episode."""
+    from pwtf.tasks import get_task
+    from pwtf.vlm import make_critic
+
+    world = schemas.load(world_json, World, stage="plan")
+    twin = schemas.load(twin_json, Twin, stage="plan")
+    task = get_task(world.task)
+    names = role_name_map(world, twin)
+    critic = make_critic(critic_cfg, score_fn=oracle_score_fn(task, world.goal, names))
+    return run_episode(
+        twin_json,
+        critic,
+        task,
+        world.goal,
+        out_dir,
+        cfg,
+        world.instruction,
+        scene or twin.scene,
+        names,
+        render_fn,
+    )
