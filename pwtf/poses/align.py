@@ -30,6 +30,9 @@ log = logging.getLogger(__name__)
 class AlignConfig:
     require_board: bool = True
     """Fail when the chessboard is not seen in ``min_board_frames`` frames (else: no metric frame)."""
+    detector: str = "fast"
+    """'fast' (classic OpenCV corners + sub-pixel, falling back to pwtf.board.detect) or
+    'accurate' (pwtf.board.detect on every frame: ~20x slower)."""
     min_board_frames: int = 3
     """Frames with a board pose needed for the Sim(3) fit."""
     pnp_max_error_px: float = 2.0
@@ -85,14 +88,50 @@ class BoardPose:
     rms_px: float
 
 
-def detect_boards(images: dict[str, Path], spec: boardlib.BoardSpec) -> dict[str, np.ndarray]:
+def detect_fast(gray: np.ndarray, spec: boardlib.BoardSpec) -> np.ndarray | None:
+    """Classic OpenCV corner detection + sub-pixel refinement, ordered by :func:`pwtf.board.order_corners`.
+
+    About 20x faster than :func:`pwtf.board.detect` (the sector-based detector with exhaustive
+    search) at 640x480; returns None where it fails so the caller can fall back.
+    """
+    flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
+    found, c = cv2.findChessboardCorners(gray, spec.pattern_size, flags=flags)
+    if not found:
+        return None
+    c = c.reshape(-1, 2).astype(np.float32)
+    grid = c.reshape(spec.inner_rows, spec.inner_cols, 2)
+    step = min(
+        np.linalg.norm(np.diff(grid, axis=1), axis=2).min(),
+        np.linalg.norm(np.diff(grid, axis=0), axis=2).min(),
+    )
+    win = int(np.clip(0.4 * step, 2, 11))
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 0.001)
+    c = cv2.cornerSubPix(gray, c.reshape(-1, 1, 2), (win, win), (-1, -1), crit).reshape(-1, 2)
+    return boardlib.order_corners(gray, c.astype(np.float64), spec)
+
+
+def detect_board(gray: np.ndarray, spec: boardlib.BoardSpec, detector: str = "fast") -> np.ndarray | None:
+    """Ordered board corners or None. 'fast': :func:`detect_fast`, falling back to
+    :func:`pwtf.board.detect`; 'accurate': :func:`pwtf.board.detect` only."""
+    if detector == "fast":
+        c = detect_fast(gray, spec)
+        if c is not None:
+            return c
+    elif detector != "accurate":
+        raise ValueError(f"unknown board detector {detector!r} (use 'fast' or 'accurate')")
+    return boardlib.detect(gray, spec)
+
+
+def detect_boards(
+    images: dict[str, Path], spec: boardlib.BoardSpec, detector: str = "fast"
+) -> dict[str, np.ndarray]:
     """{name: ordered corners} for the images where the board is found."""
     found = {}
     for name, path in images.items():
         img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
         if img is None:
             continue
-        c = boardlib.detect(img, spec)
+        c = detect_board(img, spec, detector)
         if c is not None:
             found[name] = c
     return found

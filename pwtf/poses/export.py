@@ -314,7 +314,7 @@ def _run(cfg, src, spec, tmp, work, gt, timings, warnings) -> dict:
     raw_corners: dict[str, np.ndarray] = {}
     if spec is not None:
         with _timer(timings, "detect_board"):
-            raw_corners = alignlib.detect_boards({n: raw / n for n in names}, spec)
+            raw_corners = alignlib.detect_boards({n: raw / n for n in names}, spec, cfg.align.detector)
         log.info("chessboard found in %d of %d keyframes", len(raw_corners), total)
     if cfg.align.require_board and len(raw_corners) < cfg.align.min_board_frames:
         raise _board_error(spec, len(raw_corners), None, cfg.align.min_board_frames, src)

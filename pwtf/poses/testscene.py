@@ -120,7 +120,7 @@ def render(
     focal: float | None = None,
     sweep_deg: float = 360.0,
 ):
-    """Render the orbit into ``out_dir/frames/*.png`` (or ``out_dir/scan.avi``).
+    """Render the orbit into ``out_dir/frames/*.png`` (and, with ``video``, ``out_dir/scan.avi``).
 
     Returns (path of the folder or video, ground-truth Cameras with source_index = frame index).
     """
@@ -167,8 +167,7 @@ def render(
             )
             if writer is not None:
                 writer.write(bgr)
-            else:
-                cv2.imwrite(str(frames_dir / f"view_{k:04d}.png"), bgr)
+            cv2.imwrite(str(frames_dir / f"view_{k:04d}.png"), bgr)
             gt.append(schemas.CameraFrame(f"frames/view_{k:04d}.png", c2w.tolist(), k))
         if writer is not None:
             writer.release()
