@@ -117,7 +117,8 @@ def parse_names(text: str | None, tag: str) -> list[str]:
 
 
 def parse_subgoals(text: str | None, tag: str = "Sub Goals") -> list[str]:
-    """``tag: 1. step 2. step ...``; the numbered items may also follow on the next lines.
+    """``tag: 1. step 2. step ...``; the numbered items may also follow, one per line, on the
+    next lines (the list ends at the first line that does not start with a number).
 
     Numbers must run 1, 2, 3, ... without gaps; every item must be non-empty.
     """
@@ -131,7 +132,12 @@ def parse_subgoals(text: str | None, tag: str = "Sub Goals") -> list[str]:
             start, first = i, m.group(1)
     if start is None:
         raise ParseError(f"the reply has no line starting with '{tag}:'; end it with '{form}'")
-    rest = " ".join([first] + [_clean(line) for line in lines[start + 1 :]])
+    more = []
+    for line in lines[start + 1 :]:  # a list continued on the next lines, one step per line
+        if not re.match(r"^\d+[.)]\s", _clean(line)):
+            break
+        more.append(_clean(line))
+    rest = " ".join([first, *more])
     parts = re.split(r"(?:^|\s)(\d+)[.)]\s+", " " + rest)
     numbers, items = parts[1::2], parts[2::2]
     if not items or parts[0].strip():

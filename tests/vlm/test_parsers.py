@@ -124,6 +124,12 @@ def test_subgoals_rejects(text):
         parsers.parse_subgoals(text)
 
 
+def test_subgoals_end_at_trailing_prose():
+    text = "Sub Goals:\n1. reach the cup\n2. grasp it\n\nThis completes the task."
+    assert parsers.parse_subgoals(text) == ["reach the cup", "grasp it"]
+    assert parsers.parse_subgoals("Sub Goals: 1. reach\nDone.") == ["reach"]
+
+
 def test_subgoal_keeps_numbers_inside_steps():
     assert parsers.parse_subgoals("Sub Goals: 1. move 10 cm left 2. press key 5") == [
         "move 10 cm left",
