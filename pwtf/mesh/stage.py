@@ -24,6 +24,31 @@ STAGE = "mesh"
 DepthSource = Callable[[int], tuple[np.ndarray, np.ndarray]] | Sequence[tuple[np.ndarray, np.ndarray]]
 
 
+def _numpy(x) -> np.ndarray:
+    """A torch tensor or array-like as a numpy array (no torch import needed)."""
+    if hasattr(x, "detach"):
+        x = x.detach().cpu().numpy()
+    return np.asarray(x)
+
+
+def rendered_depth_source(render, gaussians, cams: schemas.Cameras, alpha_min: float = 0.5, **render_kwargs):
+    """A depth source from a splat renderer (``pwtf.splat.render.render``'s signature: gaussians, K,
+    c2w, width, height -> an object with ``median_depth``, ``alpha`` and ``rgb`` in [0, 1]).
+
+    Pixels whose accumulated opacity is below ``alpha_min`` get no depth, so empty background never
+    carves the volume. Duck-typed: this module does not import the splat package."""
+    K = np.asarray(cams.K, dtype=np.float64)
+
+    def frame(i: int):
+        out = render(gaussians, K, np.asarray(cams.frames[i].c2w), cams.width, cams.height, **render_kwargs)
+        depth = _numpy(out.median_depth).astype(np.float32)
+        depth[_numpy(out.alpha) < alpha_min] = 0.0
+        rgb = np.clip(_numpy(out.rgb) * 255.0 + 0.5, 0, 255).astype(np.uint8)
+        return depth, rgb
+
+    return frame
+
+
 def load_cameras(cameras) -> tuple[schemas.Cameras, Path | None]:
     """A validated :class:`~pwtf.schemas.Cameras` from a path (or one passed through)."""
     if isinstance(cameras, schemas.Cameras):

@@ -102,16 +102,26 @@ def clean_depth(depth: np.ndarray, depth_trunc: float) -> np.ndarray:
     return d
 
 
-def mask_depth_to_box(depth: np.ndarray, K: np.ndarray, c2w: np.ndarray, cfg: MeshConfig) -> np.ndarray:
+def pixel_rays(K: np.ndarray, width: int, height: int) -> np.ndarray:
+    """(H*W, 3) float32 camera-frame rays with z = 1, one per pixel (row-major)."""
+    u, v = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
+    x = (u - np.float32(K[0, 2])) / np.float32(K[0, 0])
+    y = (v - np.float32(K[1, 2])) / np.float32(K[1, 1])
+    return np.stack([x, y, np.ones_like(x)], -1).reshape(-1, 3)
+
+
+def mask_depth_to_box(
+    depth: np.ndarray, K: np.ndarray, c2w: np.ndarray, cfg: MeshConfig, rays=None
+) -> np.ndarray:
     """Zero the pixels whose back-projected point falls outside the box grown by sdf_trunc."""
     h, w = depth.shape
-    u, v = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
-    x = (u - K[0, 2]) / K[0, 0] * depth
-    y = (v - K[1, 2]) / K[1, 1] * depth
-    pc = np.stack([x, y, depth], -1).reshape(-1, 3)
-    pw = pc @ c2w[:3, :3].T + c2w[:3, 3]
-    keep = inside_box(pw, cfg, cfg.sdf_trunc_m).reshape(h, w)
-    return np.where(keep, depth, 0.0).astype(np.float32)
+    rays = pixel_rays(K, w, h) if rays is None else rays
+    dirs = rays @ c2w[:3, :3].T.astype(np.float32)
+    pw = dirs * depth.reshape(-1, 1) + c2w[:3, 3].astype(np.float32)
+    lo = (cfg.box_min - cfg.sdf_trunc_m).astype(np.float32)
+    hi = (cfg.box_max + cfg.sdf_trunc_m).astype(np.float32)
+    keep = ((pw >= lo) & (pw <= hi)).all(axis=1).reshape(h, w)
+    return np.where(keep, depth, np.float32(0.0))
 
 
 VBG_PIXEL_OFFSET = 0.5
@@ -221,11 +231,14 @@ def drop_small_clusters(mesh: trimesh.Trimesh, cfg: MeshConfig) -> trimesh.Trime
 
 def prepare_frames(depths, colors, K, c2ws, cfg: MeshConfig, depth_trunc: float):
     """Yield (clean float32 depth, uint8 rgb, c2w) per frame, masked to the box if configured."""
+    rays = None
     for depth, color, c2w in zip(depths, colors, c2ws):
         c2w = np.asarray(c2w, dtype=np.float64)
         d = clean_depth(depth, depth_trunc)
         if cfg.mask_outside_box:
-            d = mask_depth_to_box(d, K, c2w, cfg)
+            if rays is None or len(rays) != d.size:
+                rays = pixel_rays(K, d.shape[1], d.shape[0])
+            d = mask_depth_to_box(d, K, c2w, cfg, rays)
         rgb = np.ascontiguousarray(np.asarray(color)[..., :3], dtype=np.uint8)
         yield d, rgb, c2w
 

@@ -59,8 +59,9 @@ def test_outputs(stage_run):
 
 
 def test_without_gt_only_counts(scan, tmp_path):
-    cams = write_cameras(tmp_path / "cameras.json", scan)
-    seq = list(zip(scan["depths"], scan["colors"]))
+    every = slice(None, None, 3)  # 8 of the 24 views keep this quick
+    cams = write_cameras(tmp_path / "cameras.json", scan, scan["c2ws"][every])
+    seq = list(zip(scan["depths"][every], scan["colors"][every]))
     m = stage.main(cams, seq, tmp_path / "out", scan["cfg"])
     assert m["num_faces"] > 0 and "chamfer_mm" not in m
 
@@ -141,3 +142,25 @@ def test_empty_mesh_after_crop(scan, tmp_path):
     ):
         stage.main(path, source(scan), tmp_path / "out", scan["cfg"])
     assert not (tmp_path / "out").exists()
+
+
+def test_rendered_depth_source_adapts_a_splat_renderer(scan, tmp_path):
+    """A stand-in for pwtf.splat.render.render: returns the true depth, alpha and rgb in [0, 1]."""
+    from types import SimpleNamespace
+
+    calls = []
+
+    def fake_render(gaussians, K, c2w, width, height, backend="torch"):
+        i = next(j for j, c in enumerate(scan["c2ws"]) if np.allclose(c, c2w))
+        calls.append((gaussians, backend, width, height))
+        d = scan["depths"][i]
+        return SimpleNamespace(
+            median_depth=d, alpha=(d > 0).astype(np.float32), rgb=scan["colors"][i] / 255.0
+        )
+
+    cams = schemas.load(write_cameras(tmp_path / "cameras.json", scan), schemas.Cameras)
+    src = stage.rendered_depth_source(fake_render, "G", cams, backend="numba")
+    d, rgb = src(2)
+    np.testing.assert_array_equal(d, scan["depths"][2])
+    np.testing.assert_array_equal(rgb, scan["colors"][2])
+    assert calls == [("G", "numba", scan["width"], scan["height"])]
