@@ -11,6 +11,7 @@ open3d 0.20's ``ScalableTSDFVolume`` returns empty meshes, so two working backen
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,8 +49,11 @@ class MeshConfig:
     """Keep only this many largest connected components (the paper's code keeps 3); 0 keeps all."""
     min_cluster_triangles: int = 100
     """Drop connected components with fewer triangles than this (floating TSDF noise)."""
+    min_observations: float = 3.0
+    """voxelblockgrid only: a surface must be seen in about this many frames (TSDF weight) to be kept."""
     backend: str = "voxelblockgrid"
-    """'voxelblockgrid' (sparse, open3d tensor API) or 'uniform' (dense cube over the box)."""
+    """'voxelblockgrid' (sparse, open3d tensor API) or 'uniform' (a dense cube over the box's longest
+    side: ~1.2 GB and ~0.5 s/frame for the default box at 4 mm; same accuracy)."""
     progress: bool = True
     """Show a tqdm progress bar over frames."""
 
@@ -85,8 +89,19 @@ def auto_depth_trunc(c2ws, cfg: MeshConfig) -> float:
 
 
 def resolve_depth_trunc(c2ws, cfg: MeshConfig) -> float:
-    """The configured depth_trunc_m, or :func:`auto_depth_trunc` when it is None."""
-    return float(cfg.depth_trunc_m) if cfg.depth_trunc_m else auto_depth_trunc(c2ws, cfg)
+    """The configured depth_trunc_m, or :func:`auto_depth_trunc` when it is None. Warns when a configured
+    value cuts into the workspace box: that is what leaves holes in the far part of the scene."""
+    needed = auto_depth_trunc(c2ws, cfg)
+    if not cfg.depth_trunc_m:
+        return needed
+    if cfg.depth_trunc_m < needed - cfg.sdf_trunc_m:
+        warnings.warn(
+            f"depth_trunc_m={cfg.depth_trunc_m:.3f} m is shorter than the {needed:.3f} m from the "
+            "cameras to the far corners of the workspace box: distant surfaces will have holes "
+            "(leave depth_trunc_m unset to derive it)",
+            stacklevel=2,
+        )
+    return float(cfg.depth_trunc_m)
 
 
 def inside_box(points: np.ndarray, cfg: MeshConfig, margin: float = 0.0) -> np.ndarray:
@@ -162,7 +177,7 @@ def _fuse_voxelblockgrid(frames, K, cfg: MeshConfig, depth_trunc: float):
         vbg.integrate(blocks, d_img, c_img, intr, intr, extr, 1.0, depth_trunc, cfg.sdf_trunc_m / cfg.voxel_m)
     if integrated == 0:
         return o3d.geometry.TriangleMesh()
-    return vbg.extract_triangle_mesh().to_legacy()
+    return vbg.extract_triangle_mesh(weight_threshold=cfg.min_observations).to_legacy()
 
 
 def _fuse_uniform(frames, K, cfg: MeshConfig, depth_trunc: float, width: int, height: int):

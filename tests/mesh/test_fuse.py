@@ -99,7 +99,8 @@ def test_auto_depth_trunc_covers_the_box(scan):
     corners = tsdf.box_corners(cfg)
     for c2w in scan["c2ws"]:
         assert np.linalg.norm(corners - c2w[:3, 3], axis=1).max() < trunc
-    assert tsdf.resolve_depth_trunc(scan["c2ws"], dataclasses.replace(cfg, depth_trunc_m=0.7)) == 0.7
+    with pytest.warns(UserWarning, match="holes"):
+        assert tsdf.resolve_depth_trunc(scan["c2ws"], dataclasses.replace(cfg, depth_trunc_m=0.7)) == 0.7
 
 
 def test_small_clusters_dropped_and_largest_kept():
