@@ -25,8 +25,29 @@ def scaled_K(view: View, width: int, height: int) -> np.ndarray:
     return out
 
 
+_HIDDEN: set[tuple[int, int]] = set()
+
+
+def hide_arm(tw) -> None:
+    """Make the arm links (base .. link8) invisible, keeping hand and fingers: the paper draws only
+    the gripper, and TinyRenderer spends most of its time on the arm's meshes (~4x faster)."""
+    key = (tw.client, tw.robot.body)
+    if key in _HIDDEN:
+        return
+    for link in range(-1, 8):
+        p.changeVisualShape(tw.robot.body, link, rgbaColor=[1, 1, 1, 0], physicsClientId=tw.client)
+    _HIDDEN.add(key)
+
+
 def tiny_render(tw, view: View, size: int = 128) -> np.ndarray:
-    """RGB image of the twin's current simulator state from ``view`` (TinyRenderer, no shadows)."""
+    """RGB image of the twin's current simulator state from ``view`` (TinyRenderer, no shadows),
+    gripper only (see :func:`hide_arm`)."""
+    hide_arm(tw)
+    return tiny_render_full(tw, view, size)
+
+
+def tiny_render_full(tw, view: View, size: int = 128) -> np.ndarray:
+    """Like :func:`tiny_render` but draws whatever is visible (the whole arm unless hidden)."""
     K = scaled_K(view, size, size)
     _, _, rgba, _, _ = p.getCameraImage(
         size,

@@ -48,8 +48,9 @@ class GtTwinConfig:
     """Horizontal field of view of the standard views."""
     view_radius_factor: float = 1.5
     """Camera distance from the workspace centre, in scene radii."""
-    min_view_distance: float = 0.45
-    """Lower bound on the camera distance, metres (a tiny scene still shows the gripper)."""
+    min_view_distance: float = 0.75
+    """Lower bound on the camera distance, metres: the gripper, up to ~0.3 m above the objects, stays
+    in view."""
     elevation_deg: float = 45.0
     """Elevation of the front/left/right cameras above the table plane."""
 
