@@ -30,9 +30,9 @@ class CemConfig:
 
     samples: int = 90
     """Actions simulated per iteration."""
-    scored: int = 90
+    scored: int = 0
     """How many simulated futures are rendered and shown to the critic (the first ones, truncated
-    rollouts last). Equal to ``samples`` in the paper; 36 of 81 in the paper's code."""
+    rollouts last); 0 = all ``samples``, as in the paper; 36 of 81 in the paper's code."""
     group: int = 5
     """Futures per critic call; the critic's pick of each group is an elite."""
     iterations: int = 3
@@ -47,7 +47,7 @@ class CemConfig:
     """Width = height of the rendered futures, pixels."""
 
     def __post_init__(self):
-        if self.samples < 1 or self.group < 1 or self.iterations < 1 or not 1 <= self.scored <= self.samples:
+        if self.samples < 1 or self.group < 1 or self.iterations < 1 or not 0 <= self.scored <= self.samples:
             raise ValueError(f"bad CEM sizes: {self}")
         if len(self.init_std) != ACTION_DIM or len(self.min_std) != ACTION_DIM:
             raise ValueError("init_std and min_std need 7 entries")
@@ -65,7 +65,6 @@ def small_preset(**overrides) -> CemConfig:
     """A cheap setting for tests and smoke runs: 20 samples, groups of 5, 2 iterations, 48 px."""
     kw = dict(samples=20, group=5, iterations=2, render_size=48)
     kw.update(overrides)
-    kw.setdefault("scored", kw["samples"])
     return CemConfig(**kw)
 
 
@@ -124,7 +123,8 @@ def cem(
     scores: list[dict[str, float]] = []
     t = dict(simulate=0.0, critic=0.0, ik=0.0, step=0.0, render=0.0)
     n_roll = n_trunc = 0
-    render_all = cfg.scored >= cfg.samples
+    n_scored = cfg.scored or cfg.samples
+    render_all = n_scored >= cfg.samples
     for it in range(cfg.iterations):
         actions = sample(rng, mean, cov if cfg.full_covariance else std, cfg.samples, cfg.full_covariance)
         t0 = time.perf_counter()
@@ -137,7 +137,7 @@ def cem(
         for r in results:
             for k in ("ik", "step", "render"):
                 t[k] += r.timings_s.get(k, 0.0)
-        idx = order_for_scoring(results, cfg.scored)
+        idx = order_for_scoring(results, n_scored)
         groups = [idx[i : i + cfg.group] for i in range(0, len(idx), cfg.group)]
         blank = np.zeros((cfg.render_size, cfg.render_size, 3), np.uint8)
         images = [[results[i].image if results[i].image is not None else blank for i in g] for g in groups]
