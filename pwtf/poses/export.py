@@ -209,8 +209,18 @@ def plot_cameras(
         [[0, 0], [cams.width - 1, 0], [cams.width - 1, cams.height - 1], [0, cams.height - 1]], float
     )
     rays = np.c_[(corners_px - K[:2, 2]) / np.diag(K)[:2], np.ones(4)] * depth
+    from matplotlib.collections import LineCollection
+
     fig, axes = plt.subplots(1, 2, figsize=(12, 6))
+    near = np.linalg.norm(xyz - C.mean(0), axis=1) < 2.0 * max(span, 1e-6) if len(xyz) else np.zeros(0, bool)
+    xyz, rgb = xyz[near], rgb[near]  # far outliers would squash the plot
     keep = np.random.default_rng(0).permutation(len(xyz))[:20000]
+    segments = []
+    for f in cams.frames:
+        m = np.asarray(f.c2w)
+        pts = rays @ m[:3, :3].T + m[:3, 3]
+        segments += [(m[:3, 3], p) for p in pts] + [(pts[k], pts[(k + 1) % 4]) for k in range(4)]
+    segments = np.asarray(segments).reshape(-1, 2, 3)
     for ax, (i, j, name) in zip(axes, [(0, 1, "top (x-y)"), (0, 2, "side (x-z)")]):
         if len(xyz):
             ax.scatter(xyz[keep, i], xyz[keep, j], s=1, c=rgb[keep] / 255.0, linewidths=0)
@@ -218,14 +228,7 @@ def plot_cameras(
             x0, x1, y0, y1 = spec.extent()
             box = np.array([[x0, y0, 0], [x1, y0, 0], [x1, y1, 0], [x0, y1, 0], [x0, y0, 0]])
             ax.plot(box[:, i], box[:, j], "k-", lw=1)
-        for f in cams.frames:
-            m = np.asarray(f.c2w)
-            pts = rays @ m[:3, :3].T + m[:3, 3]
-            o = m[:3, 3]
-            for p in pts:
-                ax.plot([o[i], p[i]], [o[j], p[j]], "r-", lw=0.5)
-            loop = np.vstack([pts, pts[:1]])
-            ax.plot(loop[:, i], loop[:, j], "r-", lw=0.5)
+        ax.add_collection(LineCollection(segments[:, :, [i, j]], colors="r", linewidths=0.5))
         ax.plot(C[:, i], C[:, j], "b.-", lw=0.5, ms=3)
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_title(name)
