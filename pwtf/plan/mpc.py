@@ -54,6 +54,40 @@ class MpcConfig:
     warm_start: bool = False
     """Start each step's CEM at the previous executed action (default: zero motion)."""
 
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> MpcConfig:
+        """From a plain mapping (e.g. ``OmegaConf.to_container(cfg.plan)``); ``cem`` may name a
+        preset (``preset: paper_code`` or ``small``) plus overrides; unknown keys are errors."""
+        from pwtf.plan.cem import paper_code_preset, small_preset
+
+        data = dict(data)
+        _check_keys(cls, data)
+        if isinstance(data.get("cem"), Mapping):
+            c = dict(data["cem"])
+            preset = c.pop("preset", None)
+            _check_keys(CemConfig, c)
+            makers = {
+                None: CemConfig,
+                "paper": CemConfig,
+                "paper_code": paper_code_preset,
+                "small": small_preset,
+            }
+            if preset not in makers:
+                raise ValueError(f"unknown CEM preset {preset!r}; known: paper, paper_code, small")
+            data["cem"] = makers[preset](**c)
+        if isinstance(data.get("action"), Mapping):
+            _check_keys(ActionConfig, data["action"])
+            data["action"] = ActionConfig(**data["action"])
+        return cls(**data)
+
+
+def _check_keys(cls, data: Mapping[str, Any]) -> None:
+    import dataclasses
+
+    unknown = sorted(set(data) - {f.name for f in dataclasses.fields(cls)})
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} keys {unknown}")
+
 
 # ----------------------------------------------------------------------------- name mapping, oracle
 

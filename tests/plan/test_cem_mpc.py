@@ -110,3 +110,24 @@ def test_mpc_episode_outputs(spacebar_twin, tmp_path):
     assert len(traj["targets"]) == len(traj["plan_step"]) and all(len(q) == 9 for q in traj["targets"])
     # Progress towards the spacebar after two oracle steps.
     assert float(acts[-1]["progress_in_twin"]) > 0.0
+
+
+def test_mpc_config_from_dict():
+    cfg = MpcConfig.from_dict(
+        {"max_steps": 3, "cem": {"preset": "paper_code", "iterations": 2}, "action": {"hold_steps": 20}}
+    )
+    assert cfg.cem.samples == 81 and cfg.cem.iterations == 2 and cfg.cem.full_covariance
+    assert cfg.action.hold_steps == 20 and cfg.max_steps == 3
+    with pytest.raises(ValueError, match="unknown"):
+        MpcConfig.from_dict({"cem": {"sample": 3}})
+
+
+@pytest.mark.slow
+def test_oracle_solves_press_spacebar(spacebar_twin, tmp_path):
+    """End to end: the oracle presses the spacebar within 10 steps (30 samples x 3 iterations)."""
+    from pwtf.sim.render import blank_render
+
+    world_json, twin_json = spacebar_twin
+    cfg = MpcConfig(max_steps=10, cem=CemConfig(samples=30, iterations=3, render_size=8))
+    ep = plan(twin_json, world_json, tmp_path / "ep", {"backend": "oracle"}, cfg, render_fn=blank_render)
+    assert ep.success_in_twin, [s.note for s in ep.steps]
