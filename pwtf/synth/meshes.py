@@ -48,6 +48,12 @@ def cucumber_mesh(length: float, radius: float, bend: float, squash: float) -> t
     return m
 
 
+def subdivide(mesh: trimesh.Trimesh, max_edge: float) -> trimesh.Trimesh:
+    """Split faces until no edge is longer than ``max_edge`` (keeps face normals' directions)."""
+    v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=max_edge)
+    return trimesh.Trimesh(v, f, process=False)
+
+
 def box_uv(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-corner positions (F*3,3), uvs (F*3,2) and face normals (F,3) for a box-projection atlas."""
     tri = mesh.vertices[mesh.faces]  # (F,3,3)

@@ -50,13 +50,13 @@ class ScanConfig:
     """Horizontal field of view of the pinhole camera."""
     fps: float = 30.0
     """Video frame rate (only affects playback)."""
-    target: tuple[float, float, float] = (0.42, 0.03, 0.0)
+    target: tuple[float, float, float] = (0.36, 0.05, 0.0)
     """Point the operator keeps in view: between the board and the task objects."""
-    radius_m: float = 0.85
+    radius_m: float = 0.75
     """Mean horizontal distance of the camera from ``target``."""
     radius_variation: float = 0.08
     """Relative slow variation of the radius along the orbit (walking in and out)."""
-    height_m: float = 0.55
+    height_m: float = 0.62
     """Mean camera height above the table top."""
     height_variation_m: float = 0.08
     """Amplitude of slow height changes (raising and lowering the phone)."""
@@ -90,6 +90,8 @@ class ScanConfig:
     """Radial distortion coefficient k2."""
     gt_frames: int = 4
     """How many evenly spaced frames get depth and instance masks in gt/frames."""
+    board_square_m: float = 0.0
+    """Overrides the scene's board square size when > 0 (small images need bigger squares)."""
     sheet_cols: int = 6
     """Contact sheet columns."""
     sheet_frames: int = 18
@@ -99,38 +101,68 @@ class ScanConfig:
     far: float = 5.0
     """Renderer far plane, metres."""
     shadows: bool = True
-    """Cast shadows in the renders (more realistic, a little slower)."""
+    """Cast shadows in the renders (more realistic, about 1.5x slower)."""
+    supersample: int = 2
+    """Render this many times larger and average down (anti-aliasing; cost grows with its square)."""
 
     def nominal_K(self) -> np.ndarray:
         f = self.width / 2 / math.tan(math.radians(self.fov_deg) / 2)
         return G.intrinsics(f, f, (self.width - 1) / 2, (self.height - 1) / 2)
 
 
-def coerce(cls, cfg, what: str):
-    """A dataclass config from a dataclass, dict or OmegaConf node; unknown keys are errors."""
-    if isinstance(cfg, cls):
-        return cfg
-    if cfg is None:
-        return cls()
+_IGNORED = {"scene": {"name", "kind", "capture"}, "scan": set()}
+"""Keys of the pipeline's configs (pwtf.config) that filming does not use."""
+
+
+def _plain(cfg) -> dict:
     try:
         from omegaconf import OmegaConf
 
         if OmegaConf.is_config(cfg):
-            cfg = OmegaConf.to_container(cfg, resolve=True)
+            return OmegaConf.to_container(cfg, resolve=True)
     except ImportError:
         pass
+    if dataclasses.is_dataclass(cfg):
+        return dataclasses.asdict(cfg)
     if not isinstance(cfg, dict):
-        raise StageError(STAGE, f"{what} config must be a mapping, got {type(cfg).__name__}")
+        raise StageError(STAGE, f"config must be a mapping, got {type(cfg).__name__}")
+    return dict(cfg)
+
+
+def coerce(cls, cfg, what: str):
+    """A dataclass config from a dataclass, dict or OmegaConf node; unknown keys are errors.
+
+    Accepts the pipeline's own layout (pwtf.config): ``scene.board.{inner_cols,inner_rows,square_m}``
+    and ``scan.orbit_radius_m``/``scan.board_square_m`` are mapped onto this module's fields.
+    """
+    if isinstance(cfg, cls):
+        return cfg
+    if cfg is None:
+        return cls()
+    data = _plain(cfg)
+    if what == "scene" and isinstance(data.get("board"), dict):
+        b = data.pop("board")
+        for src, dst in (
+            ("inner_cols", "board_cols"),
+            ("inner_rows", "board_rows"),
+            ("square_m", "board_square_m"),
+        ):
+            if src in b:
+                data.setdefault(dst, b[src])
+    if what == "scan" and "orbit_radius_m" in data:
+        data.setdefault("radius_m", data.pop("orbit_radius_m"))
+    for k in _IGNORED[what]:
+        data.pop(k, None)
     names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(cfg) - names)
+    unknown = sorted(set(data) - names)
     if unknown:
         raise StageError(STAGE, f"unknown {what} key(s) {unknown}; known: {sorted(names)}")
-    kw = {k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()}
+    kw = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
     return cls(**kw)
 
 
 def check_scan(cfg: ScanConfig) -> None:
-    for key in ("frames", "width", "height", "gt_frames"):
+    for key in ("frames", "width", "height", "gt_frames", "supersample"):
         v = getattr(cfg, key)
         if isinstance(v, bool) or not isinstance(v, int) or v < (0 if key == "gt_frames" else 1):
             raise StageError(STAGE, f"scan.{key} must be a positive integer, got {v!r}")
@@ -190,18 +222,7 @@ class Render:
     seg: np.ndarray
 
 
-def render(
-    client: int,
-    K: np.ndarray,
-    c2w: np.ndarray,
-    width: int,
-    height: int,
-    near=0.05,
-    far=5.0,
-    shadows: bool = True,
-    light=(0.4, -0.3, 1.0),
-) -> Render:
-    """TinyRenderer image through pinhole ``K`` (as pybullet places it, see measure_pixel_offset)."""
+def _render_raw(client, K, c2w, width, height, near, far, shadows, light) -> Render:
     out = p.getCameraImage(
         width,
         height,
@@ -222,26 +243,70 @@ def render(
     return Render(rgb, G.pybullet_depth_to_metric(z, near, far).astype(np.float32), seg)
 
 
-def measure_pixel_offset(width: int, height: int, K: np.ndarray) -> np.ndarray:
+def render(
+    client: int,
+    K: np.ndarray,
+    c2w: np.ndarray,
+    width: int,
+    height: int,
+    near=0.05,
+    far=5.0,
+    shadows: bool = True,
+    light=(0.4, -0.3, 1.0),
+    supersample: int = 1,
+    exact_depth: bool = False,
+) -> Render:
+    """TinyRenderer image through pinhole ``K`` (as pybullet places it, see measure_pixel_offset).
+
+    ``supersample`` > 1 renders s times larger and area-averages: TinyRenderer does no
+    anti-aliasing, and jagged edges bias corner detection. Depth and segmentation then come from
+    the large render's samples nearest each pixel centre (a quarter pixel off for s = 2) unless
+    ``exact_depth`` asks for an extra pass at the output size.
+    """
+    s = int(supersample)
+    if s <= 1:
+        return _render_raw(client, K, c2w, width, height, near, far, shadows, light)
+    Ks = K.copy()
+    Ks[:2, :2] *= s
+    # Output pixel u covers big pixels s*u .. s*u+s-1, centred at s*u + (s-1)/2.
+    Ks[:2, 2] = s * K[:2, 2] + (s - 1) / 2
+    big = _render_raw(client, Ks, c2w, width * s, height * s, near, far, shadows, light)
+    rgb = cv2.resize(big.rgb, (width, height), interpolation=cv2.INTER_AREA)
+    if exact_depth:
+        fine = _render_raw(client, K, c2w, width, height, near, far, False, light)
+        return Render(rgb, fine.depth, fine.seg)
+    k = s // 2
+    return Render(rgb, big.depth[k::s, k::s].copy(), big.seg[k::s, k::s].copy())
+
+
+def measure_pixel_offset(width: int, height: int, K: np.ndarray, supersample: int = 1) -> np.ndarray:
     """Where TinyRenderer really puts points rendered with ``K``: the (du, dv) to add to K's centre.
 
-    Renders flat squares facing the camera and compares their area centroids with ``project``.
+    Renders 30 flat squares facing the camera, at random sub-pixel positions and sizes (a single
+    square's rasterised centroid is quantised), and averages centroid minus ``project``.
+    Measured: (0.5, -0.5) / supersample, i.e. TinyRenderer centres images at (W/2, H/2 - 1).
     """
+    rng = np.random.default_rng(12345)
     cid = p.connect(p.DIRECT)
     try:
         c2w = G.look_at([0, 0, 1.0], [0, 0, 0], up=(0, 1, 0))
-        fx = K[0, 0]
-        half = 24.0 / fx  # squares about 48 px wide at 1 m
+        fx, fy = K[0, 0], K[1, 1]
+        cols, rows = 6, 5
+        cell = min(width / cols, height / rows)
         centres = []
-        for gx in (-0.3, 0.0, 0.3):
-            for gy in (-0.25, 0.0, 0.25):
-                c = [gx * width / fx, gy * height / fx, 0.0]
+        for i in range(cols):
+            for j in range(rows):
+                u = (i + 0.5) * width / cols + rng.uniform(-0.5, 0.5)
+                v = (j + 0.5) * height / rows + rng.uniform(-0.5, 0.5)
+                half = (cell * rng.uniform(0.18, 0.28)) / fx
+                # A point at depth 1 seen at pixel (u, v); project() below gives the exact target.
+                c = [(u - K[0, 2]) / fx, -(v - K[1, 2]) / fy, 0.0]
                 vs = p.createVisualShape(
                     p.GEOM_BOX, halfExtents=[half, half, 1e-4], rgbaColor=[1, 0, 0, 1], physicsClientId=cid
                 )
                 p.createMultiBody(0, -1, vs, basePosition=c, physicsClientId=cid)
                 centres.append(c)
-        r = render(cid, K, c2w, width, height, 0.05, 5.0, shadows=False)
+        r = render(cid, K, c2w, width, height, 0.05, 5.0, shadows=False, supersample=supersample)
         red = (r.rgb[..., 0].astype(float) - r.rgb[..., 1]) / 255.0
         n, lab = cv2.connectedComponents((red > 0.3).astype(np.uint8))
         uv, _ = G.project(np.array(centres), K, c2w)
@@ -252,9 +317,9 @@ def measure_pixel_offset(width: int, height: int, K: np.ndarray) -> np.ndarray:
             c = np.array([(xs * w).sum(), (ys * w).sum()]) / w.sum()
             j = int(np.argmin(np.linalg.norm(uv - c, axis=1)))
             offsets.append(c - uv[j])
-        if len(offsets) < 5:
-            raise StageError(STAGE, "could not measure the renderer's principal point")
-        return np.median(np.array(offsets), axis=0)
+        if len(offsets) < 20:
+            raise StageError(STAGE, f"could not measure the renderer's principal point at {width}x{height}")
+        return np.mean(np.array(offsets), axis=0)
     finally:
         p.disconnect(cid)
 
@@ -393,6 +458,8 @@ def main(scene_cfg, scan_cfg, out_dir) -> dict:
     """
     scene = coerce(SceneConfig, scene_cfg, "scene")
     scan = coerce(ScanConfig, scan_cfg, "scan")
+    if scan.board_square_m > 0:
+        scene = dataclasses.replace(scene, board_square_m=float(scan.board_square_m))
     check_config(scene)
     check_scan(scan)
     t0 = time.perf_counter()
@@ -420,7 +487,10 @@ def film(world: World, scene: SceneConfig, scan: ScanConfig, out: Path) -> dict:
     rng = np.random.default_rng(np.random.SeedSequence([int(scene.seed), 991]))
     W_, H_ = scan.width, scan.height
     K_render = scan.nominal_K()
-    offset = measure_pixel_offset(W_, H_, K_render)
+    measured = measure_pixel_offset(W_, H_, K_render, scan.supersample)
+    # Renderer offsets are structural (half pixels / supersample); snapping to a quarter pixel
+    # removes the measurement's own noise (about 0.05 px).
+    offset = np.round(measured * 4) / 4
     K = K_render.copy()
     K[0, 2] += offset[0]
     K[1, 2] += offset[1]
@@ -451,7 +521,18 @@ def film(world: World, scene: SceneConfig, scan: ScanConfig, out: Path) -> dict:
         (gt / "frames").mkdir(parents=True, exist_ok=True)
         target = np.asarray(scan.target, float)[None]
         for i, c2w in enumerate(poses):
-            r = render(cid, K_render, c2w, W_, H_, scan.near, scan.far, scan.shadows)
+            r = render(
+                cid,
+                K_render,
+                c2w,
+                W_,
+                H_,
+                scan.near,
+                scan.far,
+                scan.shadows,
+                supersample=scan.supersample,
+                exact_depth=i in gt_idx,
+            )
             visible += board_visible(spec, K, c2w, r.depth)
             # Image motion of the orbit target over the shutter time: the blur direction.
             j = min(i + 1, len(poses) - 1) if i + 1 < len(poses) else i - 1
@@ -506,6 +587,7 @@ def film(world: World, scene: SceneConfig, scan: ScanConfig, out: Path) -> dict:
         "height": H_,
         "board_visible_fraction": round(visible / len(poses), 4),
         "principal_offset_px": [round(float(v), 3) for v in offset],
+        "principal_offset_measured_px": [round(float(v), 3) for v in measured],
         "artefacts": {k: getattr(art, k) for k in ("noise", "motion_blur", "exposure", "distortion")},
         "render_s": round(t_render, 3),
         "video_s": round(time.perf_counter() - t0 - t_render, 3),

@@ -26,12 +26,14 @@ class SceneConfig:
     """Layout, textures and physical parameters all derive from this (>= 0)."""
     distractors: int = 0
     """Extra objects on the table that the task does not involve."""
+    instruction: str = ""
+    """Overrides the task's instruction in world.json when not empty."""
     board_cols: int = 7
     """Chessboard inner corners along x."""
     board_rows: int = 6
     """Chessboard inner corners along y (parity must differ from board_cols)."""
     board_square_m: float = 0.04
-    """Square size; large enough that OpenCV finds the board at 320x240."""
+    """Square size, metres; 0.04 or more lets OpenCV find the board at 320x240."""
     table_size: tuple[float, float] = (1.2, 0.9)
     """Table top (x, y) extent, metres."""
 

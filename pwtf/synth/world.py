@@ -58,10 +58,18 @@ class AssetWriter:
     def rel(self, path: Path) -> str:
         return str(Path(path).relative_to(self.root))
 
-    def textured_obj(self, name: str, part: str, mesh, texture: np.ndarray, uv="box", extent=None) -> str:
-        """Write ``part``.obj/.mtl/.png in the object's folder; return the OBJ file name."""
+    def textured_obj(
+        self, name: str, part: str, mesh, texture: np.ndarray, uv="box", extent=None, max_edge: float = 0.0
+    ) -> str:
+        """Write ``part``.obj/.mtl/.png in the object's folder; return the OBJ file name.
+
+        ``max_edge`` > 0 cuts faces into triangles no longer than that (TinyRenderer's texture
+        lookup is perspective-correct, measured, so big faces are fine by default).
+        """
         d = self.folder(name)
         save_png(d / f"{part}.png", texture)
+        if max_edge > 0:
+            mesh = M.subdivide(mesh, max_edge)
         if uv == "planar":
             corners, uvs, normals = M.planar_uv(mesh, extent)
         else:
@@ -122,14 +130,16 @@ def make_table(assets: AssetWriter, rng: np.random.Generator, size=(1.2, 0.9)) -
 def make_board(assets: AssetWriter, spec: board_mod.BoardSpec) -> WorldObject:
     """The printed chessboard: a visual-only quad just above the table top, origin at the origin."""
     x0, x1, y0, y1 = spec.extent()
-    thick = 0.0004
+    # The printed surface is z = 0 by convention; 0.05 mm above the table is enough to win the
+    # depth test and shifts corners by < 0.05 px (0.4 mm gave a visible 0.2 px bias at 640x480).
+    thick = 0.00005
     box = M.Box(((x0 + x1) / 2, (y0 + y1) / 2, thick / 2), ((x1 - x0) / 2, (y1 - y0) / 2, thick / 2))
     mesh = M.boxes_mesh([box])
     # Keep only the top face: a single textured quad mapped exactly onto the printed extent.
     top = mesh.face_normals[:, 2] > 0.5
     mesh.update_faces(top)
     mesh.remove_unreferenced_vertices()
-    gray = board_mod.board_image(spec, px_per_square=64)
+    gray = board_mod.board_image(spec, px_per_square=128)
     tex = np.repeat(gray[..., None], 3, axis=2)
     obj = assets.textured_obj("board", "visual", mesh, tex, uv="planar", extent=(x0, x1, y0, y1))
     link = M.LinkSpec("board", obj, visual_only=True)
