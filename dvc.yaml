@@ -12,7 +12,7 @@ stages:
       deps:
         - conf
         - pipeline.yaml
-        - pwtf/config.py
+        - pwtf  # stage configs' defaults live beside their code
       outs:
         - data/config/${item}/scan.yaml
         - data/config/${item}/poses.yaml
@@ -39,3 +39,18 @@ stages:
         - pwtf/geometry.py
       outs:
         - data/scenes/${item}
+
+  poses:
+    foreach: ${scenes}
+    do:
+      cmd: python stages/poses.py ${item}
+      deps:
+        - data/config/${item}/poses.yaml
+        - data/scenes/${item}
+        - stages/poses.py
+        - stages/_stage.py
+        - pwtf/poses
+        - pwtf/capture
+        - pwtf/board.py
+      outs:
+        - data/poses/${item}

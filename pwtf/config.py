@@ -45,8 +45,9 @@ class BoardConfig:
     """Inner corners along the board's x axis (one count even, the other odd)."""
     inner_rows: int = 6
     """Inner corners along the board's y axis."""
-    square_m: float = 0.03
-    """Square side in metres (the paper's board: 7x10 inner corners of 11.15 mm)."""
+    square_m: float = 0.04
+    """Square side in metres (the paper's board: 7x10 inner corners of 11.15 mm; synthetic scans
+    use 4 cm so OpenCV finds the board at 320x240)."""
 
 
 @dataclass
@@ -85,28 +86,16 @@ class ResolutionConfig:
     """Scan image height (px)."""
 
 
-@dataclass
-class ScanStageConfig:
-    frames: int = 90
-    """Frames in the scan video (the paper's scans: ~200 keyframes from a phone video)."""
-    width: int = "${resolution.width}"  # type: ignore[assignment]
-    """Image width, from ``resolution`` by default."""
-    height: int = "${resolution.height}"  # type: ignore[assignment]
-    """Image height."""
-    fps: int = 30
-    """Video frame rate."""
-    artefacts: bool = True
-    """Sensor noise, motion blur, exposure changes and mild lens distortion."""
-    orbit_radius_m: float = 0.75
-    """Mean distance of the handheld camera from the workspace centre."""
-    height_variation_m: float = 0.08
-    """Amplitude of the camera's height oscillation along the orbit."""
-    jitter_m: float = 0.01
-    """Hand shake: random-walk jitter of the camera position."""
-    gt_frames: int = 6
-    """Frames whose depth and instance masks are exported as ground truth."""
-    board_square_m: float = 0.0
-    """Override the board's square size (0 keeps the scene's; ci makes it bigger for small images)."""
+def _scan_default():
+    from pwtf.synth.scan import ScanConfig
+
+    return ScanConfig()
+
+
+def _poses_default():
+    from pwtf.poses.export import PosesConfig
+
+    return PosesConfig()
 
 
 @dataclass
@@ -115,8 +104,10 @@ class PwtfConfig:
     profile: str = "default"
     """Name of the profile that was applied (ci, default, gpu)."""
     resolution: ResolutionConfig = field(default_factory=ResolutionConfig)
-    scan: ScanStageConfig = field(default_factory=ScanStageConfig)
-    poses: dict[str, Any] = field(default_factory=dict)
+    scan: Any = field(default_factory=_scan_default)
+    """pwtf.synth.scan.ScanConfig: how a synthetic scene's handheld scan is filmed."""
+    poses: Any = field(default_factory=_poses_default)
+    """pwtf.poses.export.PosesConfig: keyframes, SfM, chessboard alignment."""
     splat: dict[str, Any] = field(default_factory=dict)
     mesh: dict[str, Any] = field(default_factory=dict)
     segment: dict[str, Any] = field(default_factory=dict)
@@ -140,10 +131,30 @@ STAGE_KEYS: dict[str, tuple[str, ...]] = {
 which is what DVC hashes for that stage, and the stage reads nothing else."""
 
 
+def as_dataclass(cls, node):
+    """A validated dataclass instance of ``cls`` from a (plain or structured) config node."""
+    return OmegaConf.to_object(OmegaConf.merge(_unfrozen(OmegaConf.structured(cls)), node))
+
+
+def _unfrozen(node):
+    """Frozen dataclasses (the stage libraries' presets) become read-only nodes; overrides must
+    still apply, so drop the flag everywhere while keeping the types."""
+    OmegaConf.set_readonly(node, False)
+    for key in node.keys() if isinstance(node, DictConfig) else []:
+        child = node._get_node(key)
+        if isinstance(child, DictConfig):
+            _unfrozen(child)
+    return node
+
+
+def schema_node() -> DictConfig:
+    return _unfrozen(OmegaConf.structured(PwtfConfig))
+
+
 def _register() -> None:
     from hydra.core.config_store import ConfigStore
 
-    ConfigStore.instance().store(name="pwtf_schema", node=PwtfConfig)
+    ConfigStore.instance().store(name="pwtf_schema", node=schema_node())
 
 
 # ----------------------------------------------------------------------------- composition
@@ -185,7 +196,7 @@ def compose(scene: str, profile: str | None = None, overrides: list[str] | tuple
         with initialize_config_dir(config_dir=str(conf_dir), version_base="1.3"):
             cfg = hydra_compose(config_name="config", overrides=args)
         # Re-check against the schema: `+key=...` appends bypass Hydra's own struct check.
-        cfg = OmegaConf.merge(OmegaConf.structured(PwtfConfig), OmegaConf.to_container(cfg))
+        cfg = OmegaConf.merge(schema_node(), OmegaConf.to_container(cfg))
         OmegaConf.resolve(cfg)
     except (HydraException, OmegaConfBaseException) as exc:
         raise StageError("config", f"bad configuration: {exc}", conf_dir,
@@ -236,7 +247,7 @@ def load_stage_config(path: str | Path, stage: str) -> DictConfig:
         raise StageError(stage, "stage config is missing", path,
                          "run `dvc repro config@<scene>` (or `python stages/config.py <scene>`)")
     data = OmegaConf.load(path)
-    schema = OmegaConf.structured(PwtfConfig)
+    schema = schema_node()
     try:
         merged = OmegaConf.merge(schema, data)
     except Exception as exc:  # noqa: BLE001 - OmegaConf raises several types; all mean the same

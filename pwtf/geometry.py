@@ -64,16 +64,16 @@ def pybullet_projection_matrix(
 ) -> list[float]:
     """OpenGL projection matrix (column-major) that reproduces ``K`` on a W x H image.
 
-    Maps OpenCV pixel coordinates (centre of pixel (0,0) at 0.0) onto normalised device
-    coordinates. pybullet's TinyRenderer is measured against this in the tests.
+    TinyRenderer maps NDC x to pixel (x+1)W/2 and NDC y to pixel (1-y)H/2 - 1 (its principal
+    point is effectively (W/2, H/2 - 1)); the offsets below undo that, so a point renders at
+    exactly the pixel ``project`` gives (pinned to 0.25 px in tests/foundation/test_geometry.py).
     """
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     proj = np.zeros((4, 4))
     proj[0, 0] = 2 * fx / width
     proj[1, 1] = 2 * fy / height
-    # pixel u (OpenCV) -> ndc x = (2*(u+0.5)/W - 1); v -> ndc y = 1 - 2*(v+0.5)/H
-    proj[0, 2] = 1 - 2 * (cx + 0.5) / width
-    proj[1, 2] = 2 * (cy + 0.5) / height - 1
+    proj[0, 2] = 1 - 2 * cx / width
+    proj[1, 2] = 2 * (cy + 1) / height - 1
     proj[2, 2] = -(far + near) / (far - near)
     proj[2, 3] = -2 * far * near / (far - near)
     proj[3, 2] = -1.0

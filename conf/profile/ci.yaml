@@ -10,3 +10,11 @@ scan:
   artefacts: false
   gt_frames: 3
   board_square_m: 0.05
+poses:
+  keyframes:
+    num: 30
+    max_size: 640
+  sfm:
+    overlap: 6
+    max_num_features: 4096
+    max_image_size: 800

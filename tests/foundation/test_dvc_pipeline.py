@@ -24,6 +24,8 @@ def _dvc(cwd, *args):
     env = dict(os.environ)
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env['PATH']}"
     env.pop("PWTF_ROOT", None)
+    # import pwtf from the copied project, so the code DVC hashes is the code that runs
+    env["PYTHONPATH"] = str(cwd)
     out = subprocess.run([sys.executable, "-m", "dvc", *args], cwd=cwd, env=env,
                          capture_output=True, text=True, timeout=900)
     assert out.returncode == 0, f"dvc {' '.join(args)} failed:\n{out.stdout}\n{out.stderr}"
@@ -45,7 +47,7 @@ def project(tmp_path_factory):
             shutil.copy2(src, root / item)
     pipeline = {"profile": "ci", "scenes": SCENES,
                 # smaller than ci to keep this test quick; the chain is what is under test
-                "overrides": ["scan.frames=10", "resolution.width=160", "resolution.height=120"]}
+                "overrides": ["scan.frames=12", "scan.arc_deg=100", "poses.keyframes.num=12"]}
     (root / "pipeline.yaml").write_text(yaml.safe_dump(pipeline))
     subprocess.run(["git", "init", "-q"], cwd=root, check=True)
     _dvc(root, "init", "-q")
@@ -79,7 +81,7 @@ def test_caching_and_invalidation(project):
     # 4. a key only the last stage reads, reached through interpolation in pipeline.yaml overrides
     last = targets[-1]
     pipeline = yaml.safe_load((project / "pipeline.yaml").read_text())
-    key = {"scan": "scan.fps=24", "poses": "poses.seed=7"}[last]
+    key = {"scan": "scan.fps=24", "poses": "poses.sfm.seed=7"}[last]
     pipeline["overrides"].append(key)
     (project / "pipeline.yaml").write_text(yaml.safe_dump(pipeline))
     ran = _ran(_dvc(project, "repro", *targets))

@@ -40,7 +40,7 @@ def test_pybullet_matrices_reproduce_K():
         vs, us = np.nonzero(red)
         uv, z = geometry.project(target[None], K, c2w)
         centroid = np.array([us.mean(), vs.mean()])
-        assert np.linalg.norm(centroid - uv[0]) < 1.0, (centroid, uv[0])
+        assert np.linalg.norm(centroid - uv[0]) < 0.25, (centroid, uv[0])
         d = geometry.pybullet_depth_to_metric(np.reshape(depth, (H, W))[red], 0.01, 10.0)
         assert abs(d.min() - (z[0] - 0.01)) < 0.003
     finally:

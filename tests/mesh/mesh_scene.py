@@ -15,10 +15,9 @@ from pwtf.mesh.tsdf import MeshConfig
 W, H = 160, 120
 K = geometry.intrinsics(140.0, 140.0, (W - 1) / 2, (H - 1) / 2)
 NEAR, FAR = 0.05, 5.0
-# TinyRenderer draws with the principal point at (cx + 0.5, cy - 0.5) for the matrix that
-# pwtf.geometry builds (REFERENCE: (W/2, H/2 - 1)); render with the opposite offset so the
-# images follow K exactly. test_render_follows_K pins this.
-PP_SHIFT = np.array([-0.5, 0.5])
+# pwtf.geometry's projection matrix already undoes TinyRenderer's principal-point offset
+# (REFERENCE: (W/2, H/2 - 1)); test_render_follows_K pins that the images follow K exactly.
+PP_SHIFT = np.array([0.0, 0.0])
 
 BOX = MeshConfig(x_min=-0.25, x_max=0.25, y_min=-0.25, y_max=0.25, z_min=-0.01, z_max=0.2, progress=False)
 
