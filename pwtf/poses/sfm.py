@@ -220,8 +220,7 @@ def find_outlier_cameras(rec, names: list[str], cfg: SfmConfig) -> dict[str, str
     by_name = {img.name: img for img in rec.images.values() if img.has_pose}
     errs, npts = {}, {}
     for n, img in by_name.items():
-        e = [rec.points3D[p.point3D_id].error for p in img.points2D if p.has_point3D()]
-        errs[n], npts[n] = (float(np.mean(e)) if e else np.inf), len(e)
+        errs[n], npts[n] = image_reprojection_error(rec, img)
     if errs:
         med_e, med_n = np.median(list(errs.values())), np.median(list(npts.values()))
         for n in by_name:
@@ -230,6 +229,21 @@ def find_outlier_cameras(rec, names: list[str], cfg: SfmConfig) -> dict[str, str
             elif npts[n] < cfg.outlier_min_points_ratio * med_n:
                 out.setdefault(n, f"sees {npts[n]} 3-D points (median {med_n:.0f})")
     return out
+
+
+def image_reprojection_error(rec, img) -> tuple[float, int]:
+    """Mean reprojection error (px) of one registered image's own observations, and their count."""
+    obs = [(p.xy, rec.points3D[p.point3D_id].xyz) for p in img.points2D if p.has_point3D()]
+    if not obs:
+        return float("inf"), 0
+    uv = np.array([o[0] for o in obs])
+    X = np.array([o[1] for o in obs])
+    m = img.cam_from_world().matrix()
+    Xc = X @ m[:, :3].T + m[:, 3]
+    if (Xc[:, 2] <= 1e-9).any():  # points behind the camera
+        return float("inf"), len(obs)
+    proj = img.camera.img_from_cam(Xc)
+    return float(np.mean(np.linalg.norm(proj - uv, axis=1))), len(obs)
 
 
 def drop_images(rec, names: list[str]) -> None:

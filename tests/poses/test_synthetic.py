@@ -149,3 +149,46 @@ def test_unrelated_images_fail_registration(tmp_path):
     cfg = dataclasses.replace(FAST, align=dataclasses.replace(FAST.align, require_board=False))
     with pytest.raises(StageError, match=r"registered \d of 6 frames"):
         main(cfg, src, None, tmp_path / "out")
+
+
+def test_flipped_camera_is_detected(run):
+    """A camera moved to the far side of the scene (as a repeating texture can do) is flagged."""
+    from pwtf.geometry import look_at
+
+    out, m, gt = run
+    rec = pycolmap.Reconstruction(out / "sparse" / "0")
+    names = sorted(img.name for img in rec.images.values())
+    assert sfm.find_outlier_cameras(rec, names, sfm.SfmConfig()) == {}
+    img = next(i for i in rec.images.values() if i.name == names[7])
+    C = img.projection_center()
+    target = np.array([0.14, 0.1, 0.0])
+    flipped = look_at([2 * target[0] - C[0], 2 * target[1] - C[1], C[2]], target)  # mirrored round the board
+    w2c = np.linalg.inv(flipped)
+    rec.frames[img.frame_id].rig_from_world = pycolmap.Rigid3d(pycolmap.Rotation3d(w2c[:3, :3]), w2c[:3, 3])
+    rec.update_point_3d_errors()
+    bad = sfm.find_outlier_cameras(rec, names, sfm.SfmConfig())
+    assert list(bad) == [names[7]], bad
+    sfm.drop_images(rec, list(bad))
+    assert rec.num_reg_images() == 15
+
+
+@pytest.mark.slow
+def test_full_quality_video(tmp_path):
+    """The default 'video' preset on 30 keyframes from a 60-frame scan (several minutes on 2 cores)."""
+    video, gt = testscene.render(tmp_path / "scene", n_views=60, spec=SPEC, video=True)
+    m = main(PosesConfig(keyframes=KeyframeConfig(num=30)), video, SPEC, tmp_path / "out", gt_cameras=gt)
+    assert m["registered_fraction"] == 1.0
+    assert m["center_error_mm_median"] < 2.0 and m["center_error_mm_max"] < 4.0, m
+    assert m["rotation_error_deg_median"] < 0.2
+    assert abs(m["scale_error_pct"]) < 0.5
+
+
+@pytest.mark.slow
+def test_ci_resolution_320x240(tmp_path):
+    """The CI profile's size: 320x240 frames with a 50 mm board still align within a few mm."""
+    spec = testscene.DEFAULT_BOARD.__class__(7, 6, 0.05)
+    video, gt = testscene.render(tmp_path / "scene", n_views=60, width=320, height=240, spec=spec, video=True)
+    m = main(PosesConfig(keyframes=KeyframeConfig(num=30)), video, spec, tmp_path / "out", gt_cameras=gt)
+    assert m["registered_fraction"] == 1.0
+    assert m["board_frames"] >= 20
+    assert m["center_error_mm_median"] < 5.0 and m["center_error_mm_max"] < 12.0, m
