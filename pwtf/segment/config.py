@@ -1,0 +1,105 @@
+"""Configuration of the segment stage (conf/segment/*.yaml maps onto :class:`SegmentConfig`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass
+class SegmentConfig:
+    """How movable objects are found in the scene mesh, labelled and named. Lengths in metres."""
+
+    # ------------------------------------------------------------------ what to look for
+    movable: list[str] = field(default_factory=list)
+    """Names of the objects the robot moves. Empty: ask the critic (``list_movable_objects``)."""
+    targets: list[str] = field(default_factory=list)
+    """Names of the objects they go to (a basket). Used only together with ``movable``."""
+    points: dict[str, list[float]] = field(default_factory=dict)
+    """name -> a 3-D point (table frame) on or near the object: names the candidate nearest to it
+    instead of asking the critic. Tests fill it from the ground truth (an oracle, labelled so)."""
+    pixels: dict[str, list[float]] = field(default_factory=dict)
+    """name -> [keyframe index, u, v]: a click in a keyframe of cameras.json; the ray through it
+    hits the mesh at the point used as in ``points``."""
+    point_max_distance: float = 0.05
+    """A named point farther than this from every candidate means the object was not found."""
+
+    # ------------------------------------------------------------------ orbit of renders
+    views: int = 60
+    """Number of orbit views rendered from the mesh (the paper renders ~100)."""
+    width: int = 240
+    """Width of the orbit renders, pixels."""
+    height: int = 180
+    """Height of the orbit renders, pixels."""
+    fov_deg: float = 55.0
+    """Horizontal field of view of the orbit renders."""
+    elevations_deg: list[float] = field(default_factory=lambda: [25.0, 45.0, 65.0])
+    """Camera elevations above the table plane; views are spread over these rings."""
+    radius_factor: float = 1.6
+    """Orbit radius in units of the radius of the stuff above the table (min ``min_radius``)."""
+    min_radius: float = 0.45
+    """Lower bound on the orbit radius."""
+
+    # ------------------------------------------------------------------ table plane
+    ransac_iterations: int = 300
+    """RANSAC draws for the table plane."""
+    ransac_threshold: float = 0.003
+    """Inlier distance of a vertex to the plane."""
+    max_tilt_deg: float = 20.0
+    """The table plane's normal must be within this of +z (the table frame's up)."""
+    seed: int = 0
+    """Seed of every random choice (RANSAC)."""
+
+    # ------------------------------------------------------------------ proposals
+    min_height: float = 0.006
+    """Faces at least this far above the table plane are 'above it' in the 2-D masks."""
+    grow_height: float = 0.0025
+    """After voting, labels spread over mesh edges to vertices at least this far above the plane
+    (recovers eroded borders and low parts such as a basket's floor)."""
+    depth_edge: float = 0.015
+    """Neighbouring pixels whose depths differ by more than this (metres, scaled by depth/0.5 m)
+    are not connected in a 2-D mask (occlusion boundaries split objects)."""
+    erode_px: int = 2
+    """Masks are eroded by this many pixels before voting (the paper's code erodes too)."""
+    min_mask_px: int = 30
+    """2-D masks smaller than this are ignored."""
+    track_iou: float = 0.2
+    """A view's mask joins the candidate whose faces it overlaps most if the IoU is at least this."""
+    vote_fraction: float = 0.5
+    """A vertex takes a candidate's label if it is inside that candidate's masks in at least this
+    fraction of the views that see it."""
+    min_views_seen: int = 2
+    """Vertices seen in fewer views are not labelled by voting."""
+    min_candidate_faces: int = 80
+    """Candidates with fewer faces after cleanup are dropped."""
+    min_candidate_size: float = 0.015
+    """Candidates whose largest extent is below this are dropped."""
+    color_regions: bool = True
+    """Also propose flat regions on the table whose colour differs from the table (a spill)."""
+    color_threshold: float = 6.0
+    """Colour distance from the table's median colour, in units of the table's colour spread (MAD)."""
+    color_min_area: float = 0.0015
+    """Flat colour regions smaller than this (m^2) are ignored."""
+    max_color_candidates: int = 4
+    """Keep at most this many colour regions (largest first)."""
+
+    # ------------------------------------------------------------------ naming and outputs
+    crop_size: int = 160
+    """Side of the numbered candidate crops shown to the critic."""
+    patch_margin: float = 0.01
+    """The table patch filled in under each object covers its footprint grown by this."""
+    patch_spacing: float = 0.004
+    """Grid spacing of the table patch."""
+    preview_views: int = 3
+    """Number of views in the segmentation picture."""
+
+    def validate(self) -> None:
+        if self.views < 4:
+            raise ValueError(f"segment.views must be >= 4, got {self.views}")
+        if self.width < 32 or self.height < 32:
+            raise ValueError("segment.width/height must be >= 32")
+        if not 0 < self.vote_fraction <= 1:
+            raise ValueError(f"segment.vote_fraction must be in (0, 1], got {self.vote_fraction}")
+        if self.min_height <= 0:
+            raise ValueError("segment.min_height must be positive")
+        if self.targets and not self.movable:
+            raise ValueError("segment.targets needs segment.movable (or leave both empty for the critic)")

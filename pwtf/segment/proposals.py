@@ -1,0 +1,337 @@
+"""Object candidates: 2-D masks in every orbit view, tracked across views, voted onto vertices.
+
+The pipeline mirrors the paper's (a 2-D segmenter on rendered views, masks lifted to mesh vertices
+through per-pixel face ids) with components that run without a GPU:
+
+1. :func:`geometry_masks` / :func:`color_masks` propose 2-D masks per view: connected pixels that
+   see mesh faces above the table plane (split at depth discontinuities), and flat regions on the
+   table whose colour stands out (a spill). A stronger 2-D segmenter plugs in here: anything that
+   returns boolean masks for a :class:`~pwtf.segment.render.Render`.
+2. :func:`track_masks` links masks across the orbit into candidates (face-set IoU with what each
+   candidate has covered so far), as a video tracker would.
+3. :func:`vote` turns eroded masks into per-vertex votes; a vertex takes the label it carries in at
+   least ``vote_fraction`` of the views that see it.
+4. :func:`clean_labels` spreads labels over low, eroded borders, merges candidates joined above
+   the table, keeps each label's largest connected part and returns stray faces to the background.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+from scipy import ndimage, sparse
+
+from pwtf.segment.config import SegmentConfig
+from pwtf.segment.plane import Plane
+from pwtf.segment.render import Render
+
+
+@dataclass
+class Mask:
+    view: int
+    kind: str
+    """'geometry' (above the table) or 'color' (flat, on the table)."""
+    pixels: np.ndarray
+    """(H, W) bool."""
+    faces: np.ndarray
+    """Unique face ids under the mask."""
+    track: int = -1
+
+
+@dataclass
+class Track:
+    kind: str
+    covered: np.ndarray
+    """(F,) bool: faces any of its masks has covered."""
+    masks: list[Mask] = field(default_factory=list)
+
+
+@dataclass
+class Candidate:
+    """A segmented part of the scene mesh that may be an object."""
+
+    index: int
+    kind: str
+    faces: np.ndarray
+    vertices: np.ndarray
+    centroid: np.ndarray
+    bounds: np.ndarray
+    """(2, 3) axis-aligned bounds."""
+    area: float
+    best_view: int = -1
+    """The orbit view in which it covers most pixels (for crops)."""
+    name: str = ""
+    role: str = ""
+
+    def summary(self) -> dict:
+        return {
+            "index": self.index,
+            "kind": self.kind,
+            "name": self.name,
+            "role": self.role,
+            "faces": int(len(self.faces)),
+            "vertices": int(len(self.vertices)),
+            "centroid": self.centroid.tolist(),
+            "bounds": self.bounds.tolist(),
+            "area_m2": float(self.area),
+            "best_view": int(self.best_view),
+        }
+
+
+class MeshInfo:
+    """Per-face and per-vertex quantities shared by the steps."""
+
+    def __init__(self, mesh: trimesh.Trimesh, plane: Plane, cfg: SegmentConfig):
+        self.mesh = mesh
+        self.faces = np.asarray(mesh.faces)
+        self.vertex_height = plane.height(mesh.vertices)
+        self.face_height = self.vertex_height[self.faces].mean(1)
+        colors = getattr(mesh.visual, "vertex_colors", None)
+        rgb = (
+            np.asarray(colors)[:, :3].astype(float)
+            if colors is not None and len(colors) == len(mesh.vertices)
+            else np.full((len(mesh.vertices), 3), 200.0)
+        )
+        self.vertex_rgb = rgb
+        on_table = np.abs(self.vertex_height) < cfg.ransac_threshold
+        table = rgb[on_table] if on_table.sum() > 10 else rgb
+        self.table_rgb = np.median(table, 0)
+        spread = 1.4826 * np.median(np.abs(table - self.table_rgb), 0) + 2.0
+        dist = np.linalg.norm((rgb - self.table_rgb) / spread, axis=1) / np.sqrt(3)
+        self.vertex_odd_color = (dist > cfg.color_threshold) & (np.abs(self.vertex_height) < cfg.min_height)
+        self.face_odd_color = self.vertex_odd_color[self.faces].sum(1) >= 2
+
+
+def _components(valid: np.ndarray, depth: np.ndarray, depth_edge: float, min_px: int) -> list[np.ndarray]:
+    """4-connected components of ``valid`` pixels, cut where depth jumps by more than the edge."""
+    ok = valid.copy()
+    if depth_edge > 0:
+        tol = depth_edge * np.maximum(depth, 1e-3) / 0.5
+        jump_x = np.abs(np.diff(depth, axis=1)) > np.minimum(tol[:, 1:], tol[:, :-1])
+        jump_y = np.abs(np.diff(depth, axis=0)) > np.minimum(tol[1:], tol[:-1])
+        edge = np.zeros_like(ok)
+        edge[:, 1:] |= jump_x
+        edge[:, :-1] |= jump_x
+        edge[1:] |= jump_y
+        edge[:-1] |= jump_y
+        ok &= ~edge
+    labels, n = ndimage.label(ok)
+    if n == 0:
+        return []
+    sizes = np.bincount(labels.ravel(), minlength=n + 1)
+    return [labels == i for i in range(1, n + 1) if sizes[i] >= min_px]
+
+
+def geometry_masks(r: Render, info: MeshInfo, cfg: SegmentConfig, view: int) -> list[Mask]:
+    """Masks of pixels that see faces above the table plane."""
+    hit = r.face >= 0
+    above = hit & (info.face_height[np.maximum(r.face, 0)] > cfg.min_height)
+    out = []
+    for m in _components(above, r.depth, cfg.depth_edge, cfg.min_mask_px):
+        out.append(Mask(view, "geometry", m, np.unique(r.face[m])))
+    return out
+
+
+def color_masks(r: Render, info: MeshInfo, cfg: SegmentConfig, view: int) -> list[Mask]:
+    """Masks of flat pixels on the table whose colour stands out from the table's."""
+    hit = r.face >= 0
+    odd = hit & info.face_odd_color[np.maximum(r.face, 0)]
+    out = []
+    for m in _components(odd, r.depth, 0.0, cfg.min_mask_px):
+        out.append(Mask(view, "color", m, np.unique(r.face[m])))
+    return out
+
+
+def track_masks(masks_per_view: list[list[Mask]], num_faces: int, cfg: SegmentConfig) -> list[Track]:
+    """Link masks across views: each joins the track of its kind with the highest face IoU."""
+    tracks: list[Track] = []
+    for masks in masks_per_view:
+        for m in sorted(masks, key=lambda m: -len(m.faces)):
+            best, best_iou = -1, 0.0
+            for t_i, t in enumerate(tracks):
+                if t.kind != m.kind:
+                    continue
+                inter = int(t.covered[m.faces].sum())
+                if inter == 0:
+                    continue
+                iou = inter / (int(t.covered.sum()) + len(m.faces) - inter)
+                if iou > best_iou:
+                    best, best_iou = t_i, iou
+            if best < 0 or best_iou < cfg.track_iou:
+                tracks.append(Track(m.kind, np.zeros(num_faces, bool)))
+                best = len(tracks) - 1
+            tracks[best].covered[m.faces] = True
+            tracks[best].masks.append(m)
+            m.track = best
+    return tracks
+
+
+def vote(renders: list[Render], tracks: list[Track], info: MeshInfo, cfg: SegmentConfig) -> np.ndarray:
+    """(V,) vertex labels: 0 background, k > 0 the k-th track (1-based)."""
+    nv = len(info.mesh.vertices)
+    seen = np.zeros(nv, np.int32)
+    votes = np.zeros((len(tracks) + 1, nv), np.int32)
+    structure = ndimage.generate_binary_structure(2, 1)
+    for v_i, r in enumerate(renders):
+        faces = np.unique(r.face[r.face >= 0])
+        seen[np.unique(info.faces[faces])] += 1
+        for t_i, t in enumerate(tracks):
+            for m in t.masks:
+                if m.view != v_i:
+                    continue
+                px = ndimage.binary_erosion(m.pixels, structure, cfg.erode_px) if cfg.erode_px else m.pixels
+                if not px.any():
+                    continue
+                verts = np.unique(info.faces[np.unique(r.face[px])])
+                votes[t_i + 1, verts] += 1
+    votes[0] = 0
+    best = votes.argmax(0)
+    frac = votes[best, np.arange(nv)] / np.maximum(seen, 1)
+    labels = np.where((frac >= cfg.vote_fraction) & (seen >= cfg.min_views_seen) & (best > 0), best, 0)
+    return labels
+
+
+def _vertex_adjacency(mesh: trimesh.Trimesh) -> sparse.csr_matrix:
+    e = np.asarray(mesh.edges_unique)
+    n = len(mesh.vertices)
+    a = sparse.coo_matrix((np.ones(len(e), bool), (e[:, 0], e[:, 1])), shape=(n, n))
+    return (a + a.T).tocsr()
+
+
+def grow_labels(labels: np.ndarray, info: MeshInfo, cfg: SegmentConfig, max_iter: int = 200) -> np.ndarray:
+    """Spread labels over mesh edges to unlabelled vertices above ``grow_height`` (a basket floor,
+    the eroded borders); a vertex reached by two labels takes the one most of its labelled
+    neighbours carry."""
+    labels = labels.copy()
+    adj = _vertex_adjacency(info.mesh)
+    open_ = info.vertex_height > cfg.grow_height
+    n_labels = int(labels.max())
+    if n_labels == 0:
+        return labels
+    for _ in range(max_iter):
+        todo = open_ & (labels == 0)
+        if not todo.any():
+            break
+        onehot = sparse.csr_matrix(
+            (np.ones(int((labels > 0).sum())), (np.nonzero(labels > 0)[0], labels[labels > 0] - 1)),
+            shape=(len(labels), n_labels),
+        )
+        counts = (adj @ onehot).toarray()
+        reach = todo & (counts.sum(1) > 0)
+        if not reach.any():
+            break
+        labels[reach] = counts[reach].argmax(1) + 1
+    return labels
+
+
+def face_labels(vertex_labels: np.ndarray, info: MeshInfo) -> np.ndarray:
+    """A face takes a label two or three of its vertices carry."""
+    fl = vertex_labels[info.faces]
+    lab = np.where(
+        fl[:, 0] == fl[:, 1],
+        fl[:, 0],
+        np.where(fl[:, 1] == fl[:, 2], fl[:, 1], np.where(fl[:, 0] == fl[:, 2], fl[:, 0], 0)),
+    )
+    return lab
+
+
+def _face_graph(mesh: trimesh.Trimesh, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    adj = np.asarray(mesh.face_adjacency)
+    if len(adj) == 0:
+        return adj.reshape(0, 2), np.zeros(0, bool)
+    return adj, keep[adj[:, 0]] & keep[adj[:, 1]]
+
+
+def clean_labels(
+    flabels: np.ndarray,
+    info: MeshInfo,
+    kinds: list[str],
+    cfg: SegmentConfig,
+    merge_touching: bool = True,
+    min_shared_edges: int = 5,
+) -> np.ndarray:
+    """Merge geometry candidates joined above the table, keep each label's largest connected part,
+    drop candidates that are too small; everything else goes back to the background (0)."""
+    mesh = info.mesh
+    flabels = flabels.copy()
+    adj = np.asarray(mesh.face_adjacency)
+    if merge_touching and len(adj):
+        a, b = flabels[adj[:, 0]], flabels[adj[:, 1]]
+        geo = np.array([False] + [k == "geometry" for k in kinds])
+        touch = (a > 0) & (b > 0) & (a != b) & geo[a] & geo[b]
+        if touch.any():
+            pairs, counts = np.unique(
+                np.sort(np.stack([a[touch], b[touch]], 1), 1), axis=0, return_counts=True
+            )
+            n = len(kinds) + 1
+            parent = np.arange(n)
+
+            def find(i):
+                while parent[i] != i:
+                    parent[i] = parent[parent[i]]
+                    i = parent[i]
+                return i
+
+            for (i, j), c in zip(pairs, counts):
+                if c >= min_shared_edges:
+                    ri, rj = find(i), find(j)
+                    parent[max(ri, rj)] = min(ri, rj)
+            root = np.array([find(i) for i in range(n)])
+            flabels = root[flabels]
+    out = np.zeros_like(flabels)
+    for lab in np.unique(flabels[flabels > 0]):
+        sel = flabels == lab
+        if sel.sum() < cfg.min_candidate_faces:
+            continue
+        idx = np.nonzero(sel)[0]
+        e, keep = _face_graph(mesh, sel)
+        e = e[keep]
+        remap = -np.ones(len(flabels), np.int64)
+        remap[idx] = np.arange(len(idx))
+        g = sparse.coo_matrix((np.ones(len(e)), (remap[e[:, 0]], remap[e[:, 1]])), shape=(len(idx), len(idx)))
+        n_comp, comp = sparse.csgraph.connected_components(g, directed=False)
+        largest = np.bincount(comp).argmax()
+        part = idx[comp == largest]
+        if len(part) < cfg.min_candidate_faces:
+            continue
+        ext = np.ptp(mesh.vertices[np.unique(info.faces[part])], axis=0)
+        if ext.max() < cfg.min_candidate_size:
+            continue
+        out[part] = lab
+    return out
+
+
+def candidates_from_labels(
+    flabels: np.ndarray, info: MeshInfo, kinds: list[str], renders: list[Render], cfg: SegmentConfig
+) -> list[Candidate]:
+    """Candidates (0-based, ordered: geometry first, then colour regions by area) from face labels."""
+    mesh = info.mesh
+    areas = np.asarray(mesh.area_faces)
+    out = []
+    for lab in np.unique(flabels[flabels > 0]):
+        faces = np.nonzero(flabels == lab)[0]
+        verts = np.unique(info.faces[faces])
+        pts = mesh.vertices[verts]
+        area = float(areas[faces].sum())
+        kind = kinds[lab - 1]
+        if kind == "color" and area < cfg.color_min_area:
+            continue
+        w = areas[faces][:, None]
+        centroid = (mesh.triangles_center[faces] * w).sum(0) / max(w.sum(), 1e-12)
+        out.append(Candidate(-1, kind, faces, verts, centroid, np.stack([pts.min(0), pts.max(0)]), area))
+    colour = sorted([c for c in out if c.kind == "color"], key=lambda c: -c.area)[: cfg.max_color_candidates]
+    geo = sorted([c for c in out if c.kind == "geometry"], key=lambda c: -c.area)
+    out = geo + colour
+    lookup = np.zeros(len(flabels) + 1, np.int64)
+    for i, c in enumerate(out):
+        c.index = i
+        lookup[c.faces + 1] = i + 1
+    if out and renders:
+        counts = np.zeros((len(renders), len(out) + 1), np.int64)
+        for v_i, r in enumerate(renders):
+            counts[v_i] = np.bincount(lookup[r.face.ravel() + 1], minlength=len(out) + 1)
+        for i, c in enumerate(out):
+            c.best_view = int(counts[:, i + 1].argmax())
+    return out

@@ -1,0 +1,107 @@
+"""A synthetic cucumber_basket world, its true depth on an orbit, and the TSDF mesh fused from it.
+
+The segmentation tests start from this mesh so that they do not depend on the splat stage.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pybullet as p
+import trimesh
+
+from pwtf import geometry, schemas
+from pwtf.mesh.tsdf import MeshConfig, fuse
+from pwtf.synth import world as W
+from pwtf.synth.scene import SceneConfig, generate_world
+
+WIDTH, HEIGHT = 320, 240
+K = geometry.intrinsics(280.0, 280.0, (WIDTH - 1) / 2, (HEIGHT - 1) / 2)
+NEAR, FAR = 0.05, 5.0
+BOX = MeshConfig(
+    x_min=0.15,
+    x_max=1.05,
+    y_min=-0.4,
+    y_max=0.45,
+    z_min=-0.01,
+    z_max=0.25,
+    progress=False,
+    min_cluster_triangles=200,
+)
+
+
+def orbit(centre, n: int = 30, radius: float = 0.55) -> list[np.ndarray]:
+    """Cameras on two rings around ``centre`` (a handheld scan's coverage)."""
+    out = []
+    for i in range(n):
+        a = 2 * math.pi * i / n
+        z = 0.3 if i % 2 else 0.55
+        eye = [centre[0] + radius * math.cos(a), centre[1] + radius * math.sin(a), z]
+        out.append(geometry.look_at(eye, [centre[0], centre[1], 0.02]))
+    return out
+
+
+def render(cid: int, c2w: np.ndarray):
+    _, _, rgba, zbuf, _ = p.getCameraImage(
+        WIDTH,
+        HEIGHT,
+        geometry.pybullet_view_matrix(c2w),
+        geometry.pybullet_projection_matrix(K, WIDTH, HEIGHT, NEAR, FAR),
+        renderer=p.ER_TINY_RENDERER,
+        physicsClientId=cid,
+    )
+    zbuf = np.reshape(zbuf, (HEIGHT, WIDTH))
+    depth = geometry.pybullet_depth_to_metric(zbuf, NEAR, FAR).astype(np.float32)
+    depth[zbuf >= 0.9999] = 0.0
+    rgb = np.reshape(np.asarray(rgba, np.uint8), (HEIGHT, WIDTH, 4))[..., :3].copy()
+    return depth, rgb
+
+
+def make_scene(root: Path, task: str = "cucumber_basket", seed: int = 0, views: int = 30) -> dict:
+    """world/ (ground truth), scene.ply (TSDF of true depth), cameras.json; returns paths + timings."""
+    root = Path(root)
+    t0 = time.perf_counter()
+    world, _ = generate_world(SceneConfig(task=task, seed=seed), root / "world")
+    objs = [o for o in world.objects if o.role not in ("table", "board")]
+    centre = np.mean([o.pose.position for o in objs], axis=0)
+    c2ws = orbit(centre, views)
+    cid = W.new_client()
+    try:
+        W.build_world(world, cid, robot=False, base_dir=root / "world")
+        frames = [render(cid, c) for c in c2ws]
+    finally:
+        p.disconnect(cid)
+    t_render = time.perf_counter() - t0
+    mesh = fuse([f[0] for f in frames], [f[1] for f in frames], K, c2ws, BOX)
+    t_fuse = time.perf_counter() - t0 - t_render
+    mesh.export(root / "scene.ply")
+    cams = schemas.Cameras(
+        WIDTH,
+        HEIGHT,
+        K.tolist(),
+        [schemas.CameraFrame(f"frames/{i:03d}.png", c.tolist(), i) for i, c in enumerate(c2ws)],
+        source="ground_truth",
+    )
+    schemas.save(root / "cameras.json", cams)
+    return {
+        "root": root,
+        "world_json": root / "world" / "world.json",
+        "mesh": root / "scene.ply",
+        "cameras": root / "cameras.json",
+        "instruction": world.instruction,
+        "timings": {"render_s": t_render, "fuse_s": t_fuse},
+    }
+
+
+def true_surface(world_json: Path, name: str) -> trimesh.Trimesh:
+    """The object's watertight surface in the table frame (ground truth, for metrics only)."""
+    world = schemas.load(world_json, schemas.World)
+    o = next(o for o in world.objects if o.name == name)
+    mesh = trimesh.load(Path(world_json).parent / o.mesh, force="mesh")
+    T = np.eye(4)
+    T[:3, :3] = np.array(p.getMatrixFromQuaternion(o.pose.quaternion)).reshape(3, 3)
+    T[:3, 3] = o.pose.position
+    return mesh.apply_transform(T)
