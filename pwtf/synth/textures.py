@@ -66,20 +66,19 @@ def make_texture(
     ``base_rgb`` keeps an object recognisable (the cucumber stays green); ``stripes`` adds soft
     bands along the texture's u direction (cucumber skin).
     """
-    pal = _palette(rng, base_rgb, spread)
-    n1, n2 = value_noise(rng, size), value_noise(rng, size, octaves=6)
-    img = pal[0] * (1 - n1[..., None]) + pal[1] * n1[..., None]
-    img = img * (1 - 0.35 * n2[..., None]) + pal[2] * 0.35 * n2[..., None]
+    pal = _palette(rng, base_rgb, spread).astype(np.float32)
+    n1, n2 = value_noise(rng, size)[..., None], value_noise(rng, size, octaves=6)[..., None]
+    img = pal[0] + (pal[1] - pal[0]) * n1
+    img += (pal[2] - img) * (0.35 * n2)
     if stripes:
         v = np.linspace(0, 2 * np.pi * stripes, size, dtype=np.float32)
-        band = 0.5 + 0.5 * np.sin(v + 0.8 * n1[:, :1].ravel() * 6)
+        band = 0.5 + 0.5 * np.sin(v + 4.8 * n1[:, 0, 0])
         img *= (0.75 + 0.25 * band)[:, None, None]
-    img = np.ascontiguousarray(img.astype(np.float32))
+    img = np.ascontiguousarray(img, dtype=np.float32)
     _paint_shapes(rng, img, shapes, spread * 0.35)
-    img *= 255.0
     # Fine grain: gives every patch its own signature at close range.
-    grain = rng.normal(0, 6, (size, size, 1)).astype(np.float32)
-    return np.clip(img + grain, 0, 255).astype(np.uint8)
+    img = img * 255.0 + rng.standard_normal((size, size, 1), dtype=np.float32) * 6.0
+    return np.clip(img, 0, 255).astype(np.uint8)
 
 
 def save_png(path, rgb: np.ndarray) -> None:
