@@ -368,7 +368,7 @@ def _get_numba_kernels():
                     fill[t] += 1
         return offsets, lists
 
-    @nb.njit(parallel=True, cache=True, fastmath=False)
+    @nb.njit(cache=True)
     def raster(
         offsets,
         lists,
@@ -395,7 +395,7 @@ def _get_numba_kernels():
         pair_gid,
     ):
         n_tiles = len(offsets) - 1
-        for t in nb.prange(n_tiles):
+        for t in range(n_tiles):
             tx, ty = t % n_tx, t // n_tx
             a, b = offsets[t], offsets[t + 1]
             for py in range(ty * TILE, min(H, ty * TILE + TILE)):
