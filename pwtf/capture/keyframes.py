@@ -87,7 +87,13 @@ def choose(scores: np.ndarray, num: int, window_core: float = 0.6) -> list[int]:
         b = int(np.floor(hi - pad - 1e-9))
         a, b = min(max(a, int(lo)), n - 1), min(max(b, a), n - 1)
         picks.append(a + int(np.argmax(scores[a : b + 1])))
-    return sorted(set(picks))
+    picks = set(picks)
+    while len(picks) < num:  # short sources: windows collided; add the frame farthest from the picks
+        rest = np.array(sorted(set(range(n)) - picks))
+        gap = np.min(np.abs(rest[:, None] - np.array(sorted(picks))[None]), axis=1)
+        best = rest[gap == gap.max()]
+        picks.add(int(best[np.argmax(scores[best])]))
+    return sorted(picks)
 
 
 def _resize(image: np.ndarray, max_size: int) -> tuple[np.ndarray, float]:

@@ -320,11 +320,12 @@ def no_board_transform(
     return Sim3(s, R, t), {"warning": warning, "alignment_residual_mm": None, "scale_error_pct": None}
 
 
-def calibrate(images: list[np.ndarray], spec: boardlib.BoardSpec, flags: int = 0):
-    """OpenCV calibration from board views: (K, dist, rms_px, views_used)."""
+def calibrate(images: list[np.ndarray], spec: boardlib.BoardSpec, flags: int = 0, detector: str = "fast"):
+    """OpenCV calibration from board views (grey or BGR): (K, dist, rms_px, views_used)."""
     obj, img, size = [], [], None
     for im in images:
-        c = boardlib.detect(im, spec)
+        im = im if im.ndim == 2 else cv2.cvtColor(im, cv2.COLOR_BGR2GRAY)
+        c = detect_board(im, spec, detector)
         size = im.shape[1::-1]
         if c is not None:
             obj.append(boardlib.object_points(spec).astype(np.float32))

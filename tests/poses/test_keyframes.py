@@ -31,6 +31,9 @@ def test_choose_spacing_and_sharpest():
     for k, p in enumerate(picks):
         assert edges[k] <= p < edges[k + 1]
     assert choose(scores[:5], 20) == [0, 1, 2, 3, 4]
+    for n, k in [(17, 16), (31, 30), (61, 60), (25, 16)]:  # windows of about one frame
+        picks = choose(scores[:n], k)
+        assert len(picks) == k == len(set(picks)), (n, k, picks)
 
 
 def test_video_keyframes(tmp_path):

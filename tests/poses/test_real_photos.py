@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 from pwtf import board as boardlib
+from pwtf import schemas
 from pwtf.geometry import rotation_angle_deg, umeyama_sim3
 from pwtf.poses import align, sfm
+from pwtf.poses.export import POSES_PRESETS, main
 
 
 def _dataset(datasets_dir, name):
@@ -25,16 +27,22 @@ def _bundle_focal(path) -> float:
 
 
 def test_kermit_all_register_and_focal(datasets_dir, tmp_path):
+    """The whole stage on a photo folder without a board: all 11 register, focal as Bundler's."""
     d = _dataset(datasets_dir, "kermit")
-    names = sorted(p.name for p in d.glob("*.jpg"))
-    res = sfm.run(d, names, tmp_path, sfm.SFM_PRESETS["photos"])
-    rec = res.reconstruction
-    assert rec.num_reg_images() == len(names) == 11, res.dropped
+    cfg = dataclasses.replace(POSES_PRESETS["photos"], align=align.ALIGN_PRESETS["optional_board"])
+    m = main(cfg, d, None, tmp_path / "out")
+    assert m["registered"] == m["total"] == 11, m["dropped_cameras"]
     f_ref = _bundle_focal(d / "bundle.out")
     assert 680 < f_ref < 700
-    f = next(iter(rec.cameras.values())).mean_focal_length()
+    assert m["camera_model"] == "SIMPLE_RADIAL"
+    f = m["camera_params"][0]
     assert abs(f - f_ref) / f_ref < 0.03, (f, f_ref)
-    assert rec.compute_mean_reprojection_error() < 1.0
+    assert m["reprojection_error_px"] < 1.0
+    # no board: loudly not the table frame, and no metric claims
+    assert m["frame"] == "arbitrary" and any("ARBITRARY" in w for w in m["warnings"])
+    assert m["alignment_residual_mm"] is None and m["scale_error_pct"] is None
+    cams = schemas.load(tmp_path / "out" / "cameras.json", schemas.Cameras)
+    assert len(cams.frames) == 11 and [f.source_index for f in cams.frames] == list(range(11))
 
 
 def _temple_truth(path):
@@ -81,9 +89,22 @@ def test_opencv_chessboard_calibration(datasets_dir):
     files = sorted(d.glob("left*.jpg"))
     images = [cv2.imread(str(f), cv2.IMREAD_GRAYSCALE) for f in files]
     spec = boardlib.BoardSpec(9, 6, 0.025)
-    K, dist, rms, used = align.calibrate(images, spec)
+    K, dist, rms, used = align.calibrate(images, spec)  # the fast detector (fallback: pwtf.board.detect)
     fs = cv2.FileStorage(str(d / "left_intrinsics.yml"), cv2.FILE_STORAGE_READ)
     K_ref = fs.getNode("camera_matrix").mat()
     assert used >= 12
     assert rms < 0.5, rms
     assert abs(K[0, 0] - K_ref[0, 0]) / K_ref[0, 0] < 0.01, (K[0, 0], K_ref[0, 0])
+    assert abs(K[1, 1] - K_ref[1, 1]) / K_ref[1, 1] < 0.01
+
+
+@pytest.mark.slow
+def test_opencv_chessboard_calibration_accurate_detector(datasets_dir):
+    cv2 = pytest.importorskip("cv2")
+    d = _dataset(datasets_dir, "opencv_chessboard")
+    images = [cv2.imread(str(f), cv2.IMREAD_GRAYSCALE) for f in sorted(d.glob("left*.jpg"))]
+    K, dist, rms, used = align.calibrate(images, boardlib.BoardSpec(9, 6, 0.025), detector="accurate")
+    fs = cv2.FileStorage(str(d / "left_intrinsics.yml"), cv2.FILE_STORAGE_READ)
+    K_ref = fs.getNode("camera_matrix").mat()
+    assert used >= 12 and rms < 0.5
+    assert abs(K[0, 0] - K_ref[0, 0]) / K_ref[0, 0] < 0.01
