@@ -105,3 +105,34 @@ def true_surface(world_json: Path, name: str) -> trimesh.Trimesh:
     T[:3, :3] = np.array(p.getMatrixFromQuaternion(o.pose.quaternion)).reshape(3, 3)
     T[:3, 3] = o.pose.position
     return mesh.apply_transform(T)
+
+
+def flat_scene(spill: bool = True, box: bool = True) -> trimesh.Trimesh:
+    """A small vertex-coloured tabletop: a 0.4 m grid at z = 0 (grey), a red disc painted on it
+    (a spill, flat) and a 6 cm box standing on it."""
+    n = 101
+    xs = np.linspace(0.0, 0.4, n)
+    gx, gy = np.meshgrid(xs, xs - 0.2)
+    verts = np.stack([gx.ravel(), gy.ravel(), np.zeros(n * n)], 1)
+    i = np.arange(n - 1)
+    a = (i[:, None] * n + i[None, :]).ravel()
+    faces = np.concatenate([np.stack([a, a + 1, a + n + 1], 1), np.stack([a, a + n + 1, a + n], 1)])
+    rng = np.random.default_rng(0)
+    rgb = np.clip(rng.normal(150, 6, (n * n, 3)), 0, 255)
+    if spill:
+        rgb[np.linalg.norm(verts[:, :2] - [0.28, 0.08], axis=1) < 0.04] = [200, 30, 30]
+    parts = [
+        trimesh.Trimesh(
+            verts, faces, vertex_colors=np.c_[rgb, np.full(n * n, 255)].astype(np.uint8), process=False
+        )
+    ]
+    if box:
+        b = trimesh.creation.box([0.06, 0.06, 0.06])
+        b = b.subdivide().subdivide().subdivide()
+        b.apply_translation([0.12, -0.06, 0.03])
+        keep = b.triangles_center[:, 2] > 1e-4  # no bottom: the table hides it
+        b.update_faces(keep)
+        b.remove_unreferenced_vertices()
+        b.visual.vertex_colors = np.tile([40, 60, 200, 255], (len(b.vertices), 1)).astype(np.uint8)
+        parts.append(b)
+    return trimesh.util.concatenate(parts)

@@ -1,0 +1,686 @@
+"""The reconstructed twin: segmented scene mesh -> closed object meshes, convex collision hulls,
+URDFs, anchored Gaussians and ``twin.json`` that :func:`pwtf.twin.load.load` builds in pybullet.
+
+Per object (from :func:`pwtf.segment.segment`):
+
+* **closed mesh** — the object's part of the TSDF mesh is open where the table hides it. It is
+  turned into a solid by ray parity: a voxel is inside when a ray from it straight up (and two
+  slightly tilted ones, by majority) crosses the object's surface an odd number of times. The
+  solid therefore reaches down to the table plane wherever nothing of the object was seen below
+  the surface (the bottom is closed against the table) and stays open where the surface is open
+  (a basket's interior). Its voxel boundary, lightly smoothed, is the closed mesh.
+* **collision** — convex decomposition of the closed mesh (``coacd`` when installed, else
+  pybullet's V-HACD with a relaxed concavity; ``hull`` = one convex hull).
+* **physics** — mass = solid volume x :attr:`ReconstructConfig.density`; friction from the config
+  (never read from any ground truth).
+* **frame** — the URDF base frame sits at the solid's centre of mass, axes along the table frame;
+  the object starts ``clearance_m`` above the table and settles at load.
+* **Gaussians** — a Gaussian belongs to the object whose closed mesh is nearest, if that distance is
+  below :attr:`ReconstructConfig.gaussian_radius` and smaller than its distance to the background
+  mesh; stored in object-local coordinates (``objects/<name>/gaussians.ply``).
+
+The background (everything else, with the table patched under the objects) is one static body:
+a thick box under the table plane plus the background's parts above the table as a concave mesh.
+
+The reconstruction never reads ground truth; only :func:`object_metrics` (metrics) does.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import trimesh
+from scipy import ndimage
+
+from pwtf import schemas
+from pwtf.io import StageError, atomic_path, write_json
+from pwtf.schemas import Pose, RobotSpec, Twin, TwinObject
+from pwtf.segment import SegmentConfig, segment
+from pwtf.segment.plane import Plane
+from pwtf.segment.stage import STAGE as SEG_STAGE
+from pwtf.segment.stage import Segmentation, load_mesh, picture
+from pwtf.twin.export_gt import GtTwinConfig, standard_views
+
+STAGE = "twin"
+
+
+@dataclass
+class ReconstructConfig:
+    """How the twin is built from the segmented scene mesh. Lengths in metres."""
+
+    segment: SegmentConfig = field(default_factory=SegmentConfig)
+    """Segmentation (names, proposals, voting); see :class:`pwtf.segment.SegmentConfig`."""
+    voxel_m: float = 0.002
+    """Voxel edge of the object solids (closed meshes, volumes)."""
+    smooth_iterations: int = 5
+    """Taubin smoothing passes over the voxel boundary of each solid (0 keeps the voxel steps)."""
+    density: float = 900.0
+    """kg/m^3: mass = solid volume x density (the ground-truth twin uses the same guess)."""
+    min_mass: float = 0.01
+    """Floor on estimated masses, kg."""
+    friction: float = 0.9
+    """Lateral friction of every object (the paper's 0.9 dynamic friction)."""
+    decomposition: str = "auto"
+    """'coacd', 'vhacd', 'hull' (one convex hull) or 'auto' (coacd if installed, else vhacd)."""
+    coacd_threshold: float = 0.1
+    """CoACD concavity threshold (the paper's code uses 0.1)."""
+    vhacd_concavity: float = 0.05
+    """V-HACD maximum concavity: 0.05 keeps a dozen hulls (the default 0.0025 gives ~60-80)."""
+    vhacd_resolution: int = 50_000
+    """V-HACD voxels."""
+    clearance_m: float = 0.001
+    """Objects start this far above the table (lowest collision point) and settle at load."""
+    gaussian_radius: float = 0.02
+    """A Gaussian farther than this from every object mesh stays in the background. Measured on the
+    cucumber_basket test scene (surface samples, 3 mm noise): 0.5 cm loses 13 % of the cucumber's
+    Gaussians, 1 / 2 / 6 cm (the paper's) all keep ~96 % of the objects' and ~98 % of the table's,
+    since a Gaussian also has to be nearer the object than the background mesh."""
+    table_thickness: float = 0.03
+    """Thickness of the background's table box (under the table plane)."""
+    table_margin: float = 0.05
+    """The table box extends this far beyond the scene mesh's footprint."""
+    robot_position: list[float] = field(default_factory=lambda: [0.6, -0.5, 0.0])
+    """Franka base position when the caller gives no :class:`~pwtf.schemas.RobotSpec` (scene.json's
+    robot takes precedence)."""
+    robot_yaw_deg: float = 90.0
+    """Franka base yaw for the same case."""
+    views: GtTwinConfig = field(default_factory=GtTwinConfig)
+    """Standard views (front/left/right/top) placement, shared with the ground-truth twin."""
+
+    def validate(self) -> None:
+        if self.voxel_m <= 0 or self.density <= 0:
+            raise ValueError("twin voxel_m and density must be positive")
+        if self.decomposition not in ("auto", "coacd", "vhacd", "hull"):
+            raise ValueError(f"unknown decomposition {self.decomposition!r} (auto, coacd, vhacd, hull)")
+
+
+# ----------------------------------------------------------------------------- solids
+
+
+@dataclass
+class Solid:
+    """A voxel solid in the plane frame and its closed surface in the table frame."""
+
+    occupancy: np.ndarray
+    """(nx, ny, nz) bool, plane frame, voxel centres at origin + (i + 0.5) * voxel."""
+    origin: np.ndarray
+    voxel: float
+    to_world: np.ndarray
+    """4x4 plane frame -> table frame."""
+    mesh: trimesh.Trimesh
+
+    @property
+    def volume(self) -> float:
+        return float(self.occupancy.sum()) * self.voxel**3
+
+    def centres_world(self) -> np.ndarray:
+        idx = np.argwhere(self.occupancy)
+        local = self.origin + (idx + 0.5) * self.voxel
+        return local @ self.to_world[:3, :3].T + self.to_world[:3, 3]
+
+    @property
+    def centroid(self) -> np.ndarray:
+        return self.centres_world().mean(0)
+
+
+def plane_frame(plane: Plane) -> np.ndarray:
+    """4x4 plane frame -> table frame: z along the plane normal, origin on the plane."""
+    e1, e2 = plane.basis()
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2] = e1, e2, plane.normal
+    T[:3, 3] = -plane.offset * plane.normal
+    return T
+
+
+def _count_up(scene, points: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    import open3d.core as o3c
+
+    rays = np.concatenate([points, np.broadcast_to(direction, points.shape)], 1).astype(np.float32)
+    return scene.count_intersections(o3c.Tensor(rays)).numpy()
+
+
+def voxel_surface(occ: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Boundary quads of a voxel set as outward-facing triangles: (corner coords (V,3) int, faces)."""
+    occ = np.pad(occ, 1)
+    corners, quads = [], []
+    for a in range(3):
+        b, c = (a + 1) % 3, (a + 2) % 3
+        lo = np.take(occ, range(occ.shape[a] - 1), axis=a)
+        hi = np.take(occ, range(1, occ.shape[a]), axis=a)
+        for sel, flip in ((lo & ~hi, False), (~lo & hi, True)):
+            idx = np.argwhere(sel)  # voxel pair (i, i+1) along a: the face at i + 1
+            if len(idx) == 0:
+                continue
+            base = idx.copy()
+            base[:, a] += 1
+            eb, ec = np.eye(3, dtype=int)[b], np.eye(3, dtype=int)[c]
+            q = np.stack([base, base + eb, base + eb + ec, base + ec], 1)  # normal +a (b x c = a)
+            if flip:
+                q = q[:, ::-1]
+            quads.append(q)
+    if not quads:
+        return np.zeros((0, 3), int), np.zeros((0, 3), int)
+    q = np.concatenate(quads)
+    flat = q.reshape(-1, 3)
+    uniq, inv = np.unique(flat, axis=0, return_inverse=True)
+    inv = inv.reshape(-1, 4)
+    tris = np.concatenate([inv[:, [0, 1, 2]], inv[:, [0, 2, 3]]])
+    corners = uniq - 1  # undo the padding
+    return corners, tris
+
+
+def solid_from_surface(surface: trimesh.Trimesh, plane: Plane, voxel: float, smooth: int = 5) -> Solid:
+    """The solid under ``surface`` down to the table plane, by vertical ray parity (see module doc)."""
+    import open3d as o3d
+    import open3d.core as o3c
+
+    T = plane_frame(plane)
+    Tinv = np.linalg.inv(T)
+    v = np.asarray(surface.vertices) @ Tinv[:3, :3].T + Tinv[:3, 3]
+    lo, hi = v.min(0) - voxel, v.max(0) + voxel
+    lo[2] = 0.0
+    shape = np.maximum(np.ceil((hi - lo) / voxel).astype(int), 1)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3c.Tensor(v.astype(np.float32)), o3c.Tensor(np.asarray(surface.faces, np.uint32)))
+    ii = np.stack(np.meshgrid(*[np.arange(n) for n in shape], indexing="ij"), -1).reshape(-1, 3)
+    centres = lo + (ii + 0.5) * voxel
+    # Irrational offsets keep rays off mesh vertices and edges; three directions vote.
+    jitter = voxel * np.array([0.0123, 0.0377, 0.0])
+    dirs = [np.array([0.0, 0.0, 1.0]), np.array([0.05, 0.02, 1.0]), np.array([-0.03, -0.05, 1.0])]
+    odd = sum((_count_up(scene, centres + jitter, d / np.linalg.norm(d)) % 2 == 1).astype(int) for d in dirs)
+    occ = (odd >= 2).reshape(shape)
+    lab, n = ndimage.label(occ)
+    if n > 1:
+        occ = lab == (np.bincount(lab.ravel())[1:].argmax() + 1)
+    occ = ndimage.binary_fill_holes(occ)
+    corners, tris = voxel_surface(occ)
+    local = lo + corners * voxel
+    mesh = trimesh.Trimesh(local @ T[:3, :3].T + T[:3, 3], tris, process=False)
+    if smooth > 0 and len(tris):
+        bottom = corners[:, 2] == 0
+        keep = mesh.vertices[bottom].copy()
+        trimesh.smoothing.filter_taubin(mesh, iterations=smooth)
+        mesh.vertices[bottom] = keep  # the bottom stays on the table
+    return Solid(occ, lo, voxel, T, mesh)
+
+
+# ----------------------------------------------------------------------------- collision
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    """V-HACD prints its progress from C++: silence fd 1 while it runs."""
+    try:
+        fd = os.dup(1)
+    except OSError:
+        yield
+        return
+    with open(os.devnull, "w") as null:
+        os.dup2(null.fileno(), 1)
+        try:
+            yield
+        finally:
+            os.dup2(fd, 1)
+            os.close(fd)
+
+
+def decompose(mesh_obj: Path, out_obj: Path, cfg: ReconstructConfig) -> tuple[str, int]:
+    """Convex decomposition of ``mesh_obj`` into ``out_obj`` (one OBJ object per hull).
+
+    Returns (method, number of hulls)."""
+    method = cfg.decomposition
+    if method in ("auto", "coacd"):
+        try:
+            import coacd  # noqa: F401
+
+            method = "coacd"
+        except ImportError:
+            if method == "coacd":
+                raise StageError(
+                    STAGE,
+                    "twin.decomposition=coacd but coacd is not installed",
+                    None,
+                    "pip install coacd, or set twin.decomposition=vhacd",
+                ) from None
+            method = "vhacd"
+    mesh = trimesh.load(mesh_obj, force="mesh", process=False)
+    if method == "coacd":
+        import coacd
+
+        parts = coacd.run_coacd(
+            coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), threshold=cfg.coacd_threshold
+        )
+        hulls = [trimesh.Trimesh(vs, fs) for vs, fs in parts]
+    elif method == "vhacd":
+        import pybullet as p
+
+        with tempfile.TemporaryDirectory() as td, _quiet_stdout():
+            p.vhacd(
+                str(mesh_obj),
+                str(out_obj),
+                str(Path(td) / "vhacd.log"),
+                concavity=cfg.vhacd_concavity,
+                resolution=cfg.vhacd_resolution,
+            )
+        if not out_obj.is_file() or out_obj.stat().st_size == 0:
+            hulls = [mesh.convex_hull]
+        else:
+            return "vhacd", sum(1 for line in out_obj.read_text().splitlines() if line.startswith("o "))
+    else:
+        hulls = [mesh.convex_hull]
+    write_hulls(out_obj, hulls)
+    return method, len(hulls)
+
+
+def write_hulls(path: Path, hulls: list[trimesh.Trimesh]) -> None:
+    lines, base = [], 1
+    for i, h in enumerate(hulls):
+        lines.append(f"o hull_{i}")
+        lines += [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in h.vertices]
+        lines += [f"f {a + base} {b + base} {c + base}" for a, b, c in h.faces]
+        base += len(h.vertices)
+    path.write_text("\n".join(lines) + "\n")
+
+
+def obj_vertices(path: Path) -> np.ndarray:
+    rows = [line.split()[1:4] for line in path.read_text().splitlines() if line.startswith("v ")]
+    return np.asarray(rows, float).reshape(-1, 3)
+
+
+def _f(v) -> str:
+    return " ".join(f"{float(x):.6g}" for x in v)
+
+
+def object_urdf(name: str, mass: float, inertia: np.ndarray, rgba) -> str:
+    return f"""<?xml version="1.0"?>
+<robot name="{name}">
+  <link name="{name}">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="{mass:.6g}"/>
+      <inertia ixx="{inertia[0]:.6g}" ixy="0" ixz="0" iyy="{inertia[1]:.6g}" iyz="0" izz="{inertia[2]:.6g}"/>
+    </inertial>
+    <visual>
+      <geometry><mesh filename="visual.obj" scale="1 1 1"/></geometry>
+      <material name="{name}_colour"><color rgba="{_f(rgba)}"/></material>
+    </visual>
+    <collision>
+      <geometry><mesh filename="collision.obj" scale="1 1 1"/></geometry>
+    </collision>
+  </link>
+</robot>
+"""
+
+
+def background_urdf(box_center, box_half, rpy, has_mesh: bool, rgba) -> str:
+    mesh = (
+        '\n    <collision>\n      <geometry><mesh filename="collision.obj" scale="1 1 1"/></geometry>\n'
+        "    </collision>"
+        if has_mesh
+        else ""
+    )
+    return f"""<?xml version="1.0"?>
+<robot name="background">
+  <link name="background" concave="yes">
+    <inertial>
+      <mass value="0"/>
+      <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>
+    </inertial>
+    <visual>
+      <geometry><mesh filename="visual.obj" scale="1 1 1"/></geometry>
+      <material name="background_colour"><color rgba="{_f(rgba)}"/></material>
+    </visual>
+    <collision>
+      <origin xyz="{_f(box_center)}" rpy="{_f(rpy)}"/>
+      <geometry><box size="{_f(2 * np.asarray(box_half))}"/></geometry>
+    </collision>{mesh}
+  </link>
+</robot>
+"""
+
+
+def _rgba(mesh: trimesh.Trimesh) -> list[float]:
+    c = getattr(mesh.visual, "vertex_colors", None)
+    if c is None or len(c) == 0:
+        return [0.7, 0.7, 0.7, 1.0]
+    rgb = np.median(np.asarray(c)[:, :3], 0) / 255.0
+    return [*rgb.tolist(), 1.0]
+
+
+def _rpy_from_z(n: np.ndarray) -> list[float]:
+    """Roll/pitch turning +z onto ``n`` (yaw 0)."""
+    n = n / np.linalg.norm(n)
+    pitch = math.atan2(n[0], n[2])
+    roll = -math.asin(np.clip(n[1], -1, 1))
+    return [roll, pitch, 0.0]
+
+
+# ----------------------------------------------------------------------------- Gaussians
+
+
+def _distance(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
+    from pwtf.mesh.metrics import point_to_surface
+
+    if len(mesh.faces) == 0 or len(points) == 0:
+        return np.full(len(points), np.inf)
+    return point_to_surface(points, mesh)
+
+
+def anchor_gaussians(
+    means: np.ndarray, object_meshes: list[trimesh.Trimesh], background: trimesh.Trimesh, radius: float
+) -> np.ndarray:
+    """(N,) 0 = background, k = object k (1-based), per the nearest-surface rule (module doc)."""
+    if not object_meshes or len(means) == 0:
+        return np.zeros(len(means), np.int64)
+    d = np.stack([_distance(m, means) for m in object_meshes])
+    d_bg = _distance(background, means)
+    k = d.argmin(0)
+    best = d[k, np.arange(len(means))]
+    return np.where((best < radius) & (best <= d_bg), k + 1, 0).astype(np.int64)
+
+
+# ----------------------------------------------------------------------------- the twin
+
+
+@dataclass
+class BuiltObject:
+    name: str
+    role: str
+    solid: Solid
+    com: np.ndarray
+    mass: float
+    hulls: int
+    method: str
+    pose: Pose
+
+
+def _robot(robot: RobotSpec | None, cfg: ReconstructConfig) -> RobotSpec:
+    if robot is not None:
+        return robot
+    yaw = math.radians(cfg.robot_yaw_deg)
+    return RobotSpec(
+        base_pose=Pose(list(cfg.robot_position), [0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)])
+    )
+
+
+def build_twin(
+    seg: Segmentation,
+    gaussians,
+    out_dir: Path,
+    scene: str,
+    cfg: ReconstructConfig,
+    robot: RobotSpec | None = None,
+) -> tuple[Twin, list[BuiltObject], dict]:
+    """Write the twin's files into ``out_dir`` (an empty, temporary folder) and return the manifest."""
+    from pwtf.splat.ply import write_ply
+
+    stats: dict = {"objects": {}}
+    built: list[BuiltObject] = []
+    object_meshes = []
+    (out_dir / "objects").mkdir(parents=True, exist_ok=True)
+    for k, c in enumerate(seg.objects):
+        t0 = time.perf_counter()
+        surface = seg.object_mesh(k)
+        solid = solid_from_surface(surface, seg.plane, cfg.voxel_m, cfg.smooth_iterations)
+        if solid.volume <= 0 or len(solid.mesh.faces) == 0:
+            raise StageError(
+                STAGE,
+                f"object '{c.name}': its mesh encloses no volume",
+                None,
+                "check the segmentation picture; the object may be flat or barely seen",
+            )
+        com = solid.centroid
+        d = out_dir / "objects" / c.name
+        d.mkdir(parents=True)
+        local = solid.mesh.copy()
+        local.apply_translation(-com)
+        local.export(d / "visual.obj")
+        surface.export(d / "surface.ply")
+        method, hulls = decompose(d / "visual.obj", d / "collision.obj", cfg)
+        mass = max(cfg.min_mass, solid.volume * cfg.density)
+        cells = solid.centres_world() - com
+        inertia = (
+            mass
+            * np.array(
+                [
+                    (cells[:, 1] ** 2 + cells[:, 2] ** 2).mean(),
+                    (cells[:, 0] ** 2 + cells[:, 2] ** 2).mean(),
+                    (cells[:, 0] ** 2 + cells[:, 1] ** 2).mean(),
+                ]
+            )
+            + mass * solid.voxel**2 / 6
+        )
+        (d / f"{c.name}.urdf").write_text(object_urdf(c.name, mass, inertia, _rgba(surface)))
+        hv = obj_vertices(d / "collision.obj") + com
+        lift = max(0.0, cfg.clearance_m - float(seg.plane.height(hv).min())) if len(hv) else cfg.clearance_m
+        pose = Pose([float(x) for x in com + lift * seg.plane.normal], [0.0, 0.0, 0.0, 1.0])
+        built.append(BuiltObject(c.name, c.role, solid, com, mass, hulls, method, pose))
+        object_meshes.append(solid.mesh)
+        stats["objects"][c.name] = {
+            "volume_m3": solid.volume,
+            "mass_kg": mass,
+            "hulls": hulls,
+            "decomposition": method,
+            "lift_m": lift,
+            "time_s": time.perf_counter() - t0,
+        }
+    # Background: patched mesh as visual; a table box plus the parts above the table as collision.
+    bg = seg.background_mesh(cfg.segment)
+    bdir = out_dir / "background"
+    bdir.mkdir()
+    bg.export(bdir / "visual.obj")
+    bg.export(bdir / "background.ply")
+    h_faces = seg.plane.height(bg.triangles_center) if len(bg.faces) else np.zeros(0)
+    above = np.nonzero(h_faces > cfg.segment.min_height)[0]
+    has_mesh = len(above) >= cfg.segment.min_candidate_faces
+    if has_mesh:
+        bg.submesh([above], append=True).export(bdir / "collision.obj")
+    e1, e2 = seg.plane.basis()
+    T = plane_frame(seg.plane)
+    pv = (np.asarray(seg.mesh.vertices) - T[:3, 3]) @ T[:3, :3]
+    lo, hi = pv[:, :2].min(0) - cfg.table_margin, pv[:, :2].max(0) + cfg.table_margin
+    centre_p = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, -cfg.table_thickness / 2])
+    centre_w = T[:3, :3] @ centre_p + T[:3, 3]
+    half = [(hi[0] - lo[0]) / 2, (hi[1] - lo[1]) / 2, cfg.table_thickness / 2]
+    (bdir / "background.urdf").write_text(
+        background_urdf(centre_w, half, _rpy_from_z(seg.plane.normal), has_mesh, _rgba(bg))
+    )
+    # Gaussians.
+    bg_gauss = ""
+    gaussian_paths = {}
+    if gaussians is not None:
+        import torch
+
+        means = gaussians.means.detach().cpu().numpy().astype(np.float64)
+        owner = anchor_gaussians(means, object_meshes, bg, cfg.gaussian_radius)
+        for k, b in enumerate(built):
+            sel = torch.as_tensor(np.nonzero(owner == k + 1)[0])
+            g = gaussians.select(sel)
+            g = g.replace(
+                means=g.means - torch.as_tensor(b.com, dtype=g.means.dtype),
+                object_id=torch.full((len(sel),), k + 1, dtype=torch.int64),
+            )
+            rel = f"objects/{b.name}/gaussians.ply"
+            write_ply(out_dir / rel, g)
+            gaussian_paths[b.name] = rel
+            stats["objects"][b.name]["gaussians"] = int(len(sel))
+        sel = torch.as_tensor(np.nonzero(owner == 0)[0])
+        g = gaussians.select(sel)
+        write_ply(
+            out_dir / "background" / "gaussians.ply",
+            g.replace(object_id=torch.zeros(len(sel), dtype=torch.int64)),
+        )
+        bg_gauss = "background/gaussians.ply"
+        stats["background_gaussians"] = int(len(sel))
+    objects = [
+        TwinObject(
+            name=b.name,
+            role=b.role,
+            urdf=f"objects/{b.name}/{b.name}.urdf",
+            pose=b.pose,
+            movable=True,
+            mass=b.mass,
+            lateral_friction=cfg.friction,
+            gaussians=gaussian_paths.get(b.name, ""),
+        )
+        for b in built
+    ]
+    robot = _robot(robot, cfg)
+    twin = Twin(
+        scene=scene,
+        source="reconstruction",
+        robot=robot,
+        objects=objects,
+        background_urdf="background/background.urdf",
+        background_gaussians=bg_gauss,
+    )
+    from pwtf.twin.load import twin_as_world
+
+    twin.views = standard_views(twin_as_world(twin), cfg.views) if objects else []
+    return twin, built, stats
+
+
+def main(
+    scene_mesh_ply,
+    gaussians_ply,
+    cameras_json,
+    instruction: str,
+    critic,
+    out_dir,
+    cfg: ReconstructConfig | None = None,
+    robot: RobotSpec | None = None,
+    scene: str = "",
+    ground_truth_world=None,
+) -> Path:
+    """Segment the scene mesh, build the twin and write ``out_dir`` atomically; return twin.json.
+
+    ``gaussians_ply`` may be None (no splats: the twin has collision and visual meshes only).
+    ``cameras_json`` (may be None) gives the keyframe for naming and keyframe clicks.
+    ``robot``: the scene's robot mount (scene.json); None uses the config's.
+    ``ground_truth_world``: a synthetic world.json, read **only** for metrics.json.
+    """
+    cfg = cfg or ReconstructConfig()
+    try:
+        cfg.validate()
+    except ValueError as exc:
+        raise StageError(STAGE, str(exc), None, "fix the twin config") from exc
+    t0 = time.perf_counter()
+    mesh = load_mesh(scene_mesh_ply)
+    cams = schemas.load(cameras_json, schemas.Cameras, stage=SEG_STAGE) if cameras_json else None
+    gaussians = None
+    if gaussians_ply:
+        from pwtf.splat.ply import read_ply
+
+        gaussians = read_ply(gaussians_ply)
+    seg = segment(mesh, instruction, critic, cfg.segment, cams, path=scene_mesh_ply)
+    t_seg = time.perf_counter() - t0
+    out_dir = Path(out_dir)
+    with atomic_path(out_dir, STAGE) as tmp:
+        tmp.mkdir(parents=True)
+        twin, built, stats = build_twin(seg, gaussians, tmp, scene or out_dir.name, cfg, robot)
+        from PIL import Image
+
+        Image.fromarray(picture(seg, cfg.segment.preview_views)).save(tmp / "segmentation.png")
+        schemas.save(tmp / "twin.json", twin, stage=STAGE)
+        metrics = {
+            "objects": len(built),
+            "candidates": len(seg.candidates),
+            "naming": seg.naming,
+            "segment_timings_s": seg.timings,
+            "segment_s": t_seg,
+            **stats,
+        }
+        if ground_truth_world is not None:
+            metrics["ground_truth"] = object_metrics(seg, built, ground_truth_world)
+            metrics["settle"] = settle_metrics(tmp / "twin.json")
+        metrics["total_s"] = time.perf_counter() - t0
+        write_json(tmp / "metrics.json", metrics, STAGE)
+    return out_dir / "twin.json"
+
+
+# ----------------------------------------------------------------------------- metrics (ground truth)
+
+
+def true_surface(world_json, name: str) -> trimesh.Trimesh | None:
+    """GROUND TRUTH (metrics only): an object's watertight surface in the table frame."""
+    import pybullet as p
+
+    world = schemas.load(world_json, schemas.World)
+    o = next((o for o in world.objects if o.name == name), None)
+    if o is None or not o.mesh:
+        return None
+    mesh = trimesh.load(Path(world_json).parent / o.mesh, force="mesh")
+    T = np.eye(4)
+    T[:3, :3] = np.array(p.getMatrixFromQuaternion(o.pose.quaternion)).reshape(3, 3)
+    T[:3, 3] = o.pose.position
+    return mesh.apply_transform(T)
+
+
+def _occupancy(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
+    import open3d as o3d
+    import open3d.core as o3c
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3c.Tensor(np.asarray(mesh.vertices, np.float32)), o3c.Tensor(np.asarray(mesh.faces, np.uint32))
+    )
+    return scene.compute_occupancy(o3c.Tensor(points.astype(np.float32))).numpy() > 0.5
+
+
+def object_metrics(seg: Segmentation, built: list[BuiltObject], world_json, voxel: float = 0.002) -> dict:
+    """Per object against the true surface: F-score@5 mm (closed mesh and segmented surface),
+    volumetric IoU (objects above 4 cm), centroid error, volume error."""
+    from pwtf.mesh.metrics import surface_metrics
+
+    out = {}
+    for k, b in enumerate(built):
+        gt = true_surface(world_json, b.name)
+        if gt is None:
+            out[b.name] = {"note": "no ground-truth object of this name"}
+            continue
+        lo, hi = gt.bounds[0] - 0.03, gt.bounds[1] + 0.03
+        closed = surface_metrics(b.solid.mesh, gt, (lo, hi), count=20_000)
+        seg_m = surface_metrics(seg.object_mesh(k), gt, (lo, hi), count=20_000)
+        glo = np.minimum(gt.bounds[0], b.solid.mesh.bounds[0]) - voxel
+        ghi = np.maximum(gt.bounds[1], b.solid.mesh.bounds[1]) + voxel
+        axes = [np.arange(glo[i], ghi[i], voxel) + voxel / 2 for i in range(3)]
+        pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+        occ_gt = _occupancy(gt, pts)
+        occ_pred = _occupancy(b.solid.mesh, pts)
+        true_vol = float(gt.volume) if gt.is_watertight else float(occ_gt.sum()) * voxel**3
+        true_c = gt.center_mass if gt.is_watertight else pts[occ_gt].mean(0)
+        m = {
+            "fscore_5mm": closed["fscore"],
+            "chamfer_mm": closed["chamfer_mm"],
+            "fscore_5mm_segmented_surface": seg_m["fscore"],
+            "precision_segmented_surface": seg_m["precision"],
+            "recall_segmented_surface": seg_m["recall"],
+            "centroid_error_mm": float(np.linalg.norm(b.solid.centroid - true_c) * 1000),
+            "volume_m3": b.solid.volume,
+            "true_volume_m3": true_vol,
+            "volume_error_pct": float(100 * (b.solid.volume - true_vol) / true_vol),
+            "extent_m": float(np.ptp(gt.vertices, axis=0).max()),
+        }
+        if m["extent_m"] > 0.04:
+            inter, union = int((occ_gt & occ_pred).sum()), int((occ_gt | occ_pred).sum())
+            m["volume_iou"] = inter / max(union, 1)
+        out[b.name] = m
+    return out
+
+
+def settle_metrics(twin_json) -> dict:
+    """Load the twin with the Franka and settle it: displacement per object, mm."""
+    from pwtf.twin.load import load
+
+    tw = load(twin_json)
+    try:
+        return dict(tw.settle_stats)
+    finally:
+        tw.close()

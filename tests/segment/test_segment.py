@@ -1,0 +1,159 @@
+"""Segmentation units on small synthetic meshes (fast) and on the cucumber_basket TSDF mesh."""
+
+import json
+import time
+
+import numpy as np
+import pytest
+import seg_scene
+import trimesh
+from PIL import Image
+
+from pwtf.io import StageError
+from pwtf.mesh.metrics import surface_metrics
+from pwtf.segment import SegmentConfig, naming, segment, stage
+from pwtf.segment.plane import fit_plane
+from pwtf.vlm.protocol import CandidatePick, ObjectList
+
+FAST = dict(views=24, width=160, height=120)
+
+
+def test_plane_from_clutter():
+    rng = np.random.default_rng(1)
+    table = np.c_[rng.uniform(-0.3, 0.3, (4000, 2)), rng.normal(0.002, 0.0005, 4000)]
+    clutter = rng.uniform([-0.1, -0.1, 0.0], [0.1, 0.1, 0.1], (1500, 3))
+    plane = fit_plane(np.concatenate([table, clutter]), seed=0)
+    assert np.degrees(np.arccos(plane.normal[2])) < 1.0
+    assert abs(plane.offset + 0.002) < 0.0005
+    assert plane.height(np.array([[0, 0, 0.05]]))[0] == pytest.approx(0.048, abs=1e-3)
+
+
+def test_box_and_spill_found_and_named_by_points():
+    mesh = seg_scene.flat_scene()
+    cfg = SegmentConfig(
+        movable=["box", "spill"], points={"box": [0.12, -0.06, 0.06], "spill": [0.28, 0.08, 0.0]}, **FAST
+    )
+    seg = segment(mesh, "wipe the spill", None, cfg)
+    kinds = {c.name: c.kind for c in seg.objects}
+    assert kinds == {"box": "geometry", "spill": "color"}
+    box = seg.object_mesh(0)
+    lo, hi = box.bounds
+    assert np.allclose(lo[:2], [0.09, -0.09], atol=0.006) and np.allclose(hi, [0.15, -0.03, 0.06], atol=0.006)
+    spill = seg.object_mesh(1)
+    r = np.linalg.norm(spill.vertices[:, :2] - [0.28, 0.08], axis=1)
+    assert r.max() < 0.045 and spill.area > 0.6 * np.pi * 0.04**2
+    # The background has a table patch where the box stood.
+    bg = seg.background_mesh(cfg)
+    under = np.abs(bg.vertices[:, 0] - 0.12) < 0.02
+    under &= np.abs(bg.vertices[:, 1] + 0.06) < 0.02
+    assert under.sum() > 20 and np.abs(bg.vertices[under, 2]).max() < 1e-3
+
+
+def test_object_that_cannot_be_found_is_named():
+    mesh = seg_scene.flat_scene(spill=False)
+    cfg = SegmentConfig(movable=["teapot"], points={"teapot": [0.35, 0.15, 0.05]}, **FAST)
+    with pytest.raises(StageError, match="teapot") as exc:
+        segment(mesh, "pour tea", None, cfg)
+    assert "not found" in str(exc.value)
+
+
+class StubCritic:
+    """Names objects like a VLM would: the cucumber is the greenest crop (test double)."""
+
+    critic_name = "stub"
+
+    def __init__(self, none_for=()):
+        self.none_for = none_for
+        self.crops = None
+
+    def list_movable_objects(self, instruction, image):
+        assert image.ndim == 3 and image.dtype == np.uint8
+        return ObjectList(["cucumber"], ["basket"])
+
+    def pick_candidate(self, name, crops):
+        self.crops = crops
+        if name in self.none_for:
+            return CandidatePick(None, reasoning="none of them")
+        green = [float(c[..., 1].mean() - c[..., [0, 2]].mean()) for c in crops]
+        return CandidatePick(
+            int(np.argmax(green) if name == "cucumber" else np.argmin(green)), reasoning="colour"
+        )
+
+
+def test_critic_that_sees_nothing_is_an_error_naming_the_object():
+    mesh = seg_scene.flat_scene(spill=False)
+    with pytest.raises(StageError, match="'cucumber' was not found"):
+        segment(
+            mesh, "put the cucumber in the basket", StubCritic(none_for=("cucumber",)), SegmentConfig(**FAST)
+        )
+
+
+def test_empty_mesh_is_a_clear_error(tmp_path):
+    path = tmp_path / "scene.ply"
+    trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), int)).export(path)
+    with pytest.raises(StageError, match="empty") as exc:
+        stage.main(path, None, "x", None, tmp_path / "out", SegmentConfig(movable=["a"]))
+    assert str(path) in str(exc.value)
+    with pytest.raises(StageError, match="missing"):
+        stage.main(tmp_path / "nope.ply", None, "x", None, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+# ----------------------------------------------------------------------------- cucumber_basket
+
+
+@pytest.fixture(scope="module")
+def cucumber_seg(cucumber_scene):
+    mesh = stage.load_mesh(cucumber_scene["mesh"])
+    pts = naming.oracle_points(cucumber_scene["world_json"])  # ORACLE namer (ground-truth positions)
+    cfg = SegmentConfig(movable=["cucumber"], targets=["basket"], points=pts, views=36)
+    t0 = time.perf_counter()
+    seg = segment(mesh, cucumber_scene["instruction"], None, cfg)
+    return seg, cfg, time.perf_counter() - t0
+
+
+def test_cucumber_and_basket_segmented(cucumber_seg, cucumber_scene):
+    seg, cfg, seconds = cucumber_seg
+    assert [(c.name, c.role) for c in seg.objects] == [("cucumber", "movable"), ("basket", "target")]
+    for k, c in enumerate(seg.objects):
+        gt = seg_scene.true_surface(cucumber_scene["world_json"], c.name)
+        m = surface_metrics(seg.object_mesh(k), gt, (gt.bounds[0] - 0.03, gt.bounds[1] + 0.03), count=20_000)
+        print(f"\n{c.name}: segmented surface {m} ({seconds:.1f} s, {seg.timings})")
+        # Seen ~1.0 precision; recall 0.90 (cucumber) / 0.74 (basket): the table side is never seen.
+        assert m["precision"] > 0.97
+        assert m["fscore"] > (0.85 if c.name == "cucumber" else 0.75)
+
+
+def test_critic_names_the_crops(cucumber_seg):
+    seg, cfg, _ = cucumber_seg
+    for c in seg.candidates:
+        c.name, c.role = "", ""
+    critic = StubCritic()
+    how = naming.assign_names(
+        [("cucumber", "movable"), ("basket", "target")],
+        seg.candidates,
+        seg.renders,
+        seg.mesh.vertices,
+        critic,
+        SegmentConfig(),
+        {},
+    )
+    assert len(critic.crops) == len(seg.candidates) and critic.crops[0].shape == (160, 160, 3)
+    assert seg.candidates[how["cucumber"]["candidate"]].centroid[2] < 0.03  # the low, green one
+    assert how["cucumber"]["how"] == "critic" and how["basket"]["candidate"] != how["cucumber"]["candidate"]
+
+
+def test_stage_outputs(cucumber_seg, tmp_path):
+    seg, cfg, _ = cucumber_seg
+    out = stage.write_segmentation(seg, tmp_path / "segment", cfg)
+    data = json.loads(out.read_text())
+    assert data["schema"] == "pwtf.objects" and [o["name"] for o in data["objects"]] == ["cucumber", "basket"]
+    for o in data["objects"]:
+        assert (out.parent / o["mesh"]).is_file()
+    labels = np.load(out.parent / "labels.npz")
+    assert labels["face"].shape == (len(seg.mesh.faces),) and set(np.unique(labels["face"])) == {0, 1, 2}
+    img = np.asarray(Image.open(out.parent / "segmentation.png"))
+    assert img.ndim == 3 and img.shape[1] == cfg.preview_views * cfg.width
+    bg = trimesh.load(out.parent / "background.ply", process=False)
+    assert len(bg.faces) > 0.8 * (len(seg.mesh.faces) - (labels["face"] > 0).sum())
+    assert json.loads((out.parent / "metrics.json").read_text())["objects"] == 2
