@@ -1,0 +1,728 @@
+"""Execute a planned episode in the ground-truth world (the stand-in for the real arm) and judge it.
+
+What the real system does (paper, supplementary): the joint trajectory planned in the twin is sent
+to the arm as joint-angle commands, and grasps close until a force threshold. Here:
+
+* the ground-truth world (world.json: the true masses, frictions, damping, which the twin never
+  saw) is rebuilt with the Franka at the **twin's** base pose and settled like the twin is;
+* every row of ``trajectory.json`` (240 Hz: 7 arm joint targets + 2 finger targets) becomes a
+  position-control target; fingers that close stop once their contact force reaches
+  :attr:`ScoreConfig.grasp_force` and then hold the object with that force;
+* after each plan step the task's criterion and progress are evaluated on the true state, and
+  irreversible results are looked for (an object off the table or below its top).
+
+The twin side: the planner's saved twin states (``states/state_<k+1>.bullet``) are restored into
+the twin from twin.json (or, when absent, the trajectory is replayed in the twin), so the twin's
+verdict and its predicted images come from the same states the planner saw.
+
+Future fidelity: after every step both worlds are rendered from the step's chosen view
+(TinyRenderer, :mod:`pwtf.score.fidelity`) and compared (PSNR, per-object mask IoU).
+
+Every input problem that makes the trial meaningless (missing or malformed files, an episode of
+another scene, a trajectory whose rows do not fit the robot) is a :class:`pwtf.io.StageError`;
+everything that went wrong *during* the trial (out-of-limits joints, objects knocked off, the
+criterion never met) is a recorded failure with its reason.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import pybullet as p
+
+from pwtf import schemas
+from pwtf.io import StageError, read_json
+from pwtf.schemas import Episode, Twin, World
+from pwtf.score.fidelity import mean_or_none, object_ious, psnr, render_rgb_seg
+
+STAGE = "score"
+N_ARM = 7
+N_COLUMNS = 9
+"""7 arm joints + 2 finger joints per trajectory row."""
+
+
+@dataclass
+class ScoreConfig:
+    """How an episode is executed and judged in the ground-truth world."""
+
+    scene: str = ""
+    """Expected scene name; when set, the episode's and the twin's scene must equal it."""
+    twin_json: str = ""
+    """twin.json the episode was planned in ('' = episode_dir/twin.json, else <data>/twin/<scene>/twin.json)."""
+    data_root: str = ""
+    """The pipeline's data/ folder for the report's inputs ('' = two levels above episode_dir)."""
+    position_gain: float = 0.3
+    """Arm position-control gain (the planner's :attr:`pwtf.sim.actions.ActionConfig.position_gain`)."""
+    grasp_force: float = 20.0
+    """Force threshold (N) at which closing fingers stop and then hold, as the real gripper does."""
+    finger_force: float = 40.0
+    """Finger motor force (N) while the fingers move freely (and for the twin replay)."""
+    grasp_squeeze_m: float = 0.001
+    """How far inside the contact width a stopped finger is commanded, so it keeps pressing."""
+    settle_steps: int = 0
+    """Extra simulation steps holding the last targets after the trajectory ends."""
+    success_when: Literal["any_step", "final"] = "any_step"
+    """'any_step': success when the criterion held after some plan step (the planner stops at the
+    first one); 'final': only the state after the whole trajectory counts."""
+    fall_margin_m: float = 0.03
+    """An object whose base frame is this far below the table top, or beyond the table's edge, is
+    off the table: an irreversible result, hence a failure."""
+    limit_tolerance_rad: float = 1e-3
+    """Joint targets may exceed the URDF limits by this much before the trajectory is refused."""
+    pose_tolerance_m: float = 0.05
+    """world.json must place each twin object within this of the twin's pose (else another scene)."""
+    twin_source: Literal["auto", "states", "replay"] = "auto"
+    """Where the twin's states after each step come from: the planner's saved states, a replay of
+    the trajectory in the twin, or 'auto' (states when all are present)."""
+    fidelity: bool = True
+    """Render both worlds after each step and compare them."""
+    fidelity_size: int = 128
+    """Width and height of the fidelity renders, pixels."""
+    show_arm: bool = False
+    """Draw the whole arm in renders (default: gripper only, like the planner's futures; 4x faster)."""
+    moved_tolerance_m: float = 0.005
+    """An object counts as moved (for the mask IoU) when its base moved more than this or a joint
+    of it moved more than this (m or rad) in either world."""
+    video: bool = True
+    """Record the ground-truth execution as video frames (for the report)."""
+    video_every: int = 8
+    """Control rows between video frames (8 at 240 Hz = 30 frames/s)."""
+    video_size: int = 160
+    """Video frame size, pixels."""
+    video_view: str = ""
+    """Twin view the video is filmed from ('' = the first step's view, else 'front')."""
+    preview_size: int = 256
+    """Size of the start-state renders of both worlds shown in the report (0 = none)."""
+
+    @classmethod
+    def from_dict(cls, data) -> ScoreConfig:
+        """From a plain mapping (the stage's resolved config); unknown keys are errors."""
+        import dataclasses
+
+        data = dict(data or {})
+        unknown = sorted(set(data) - {f.name for f in dataclasses.fields(cls)})
+        if unknown:
+            raise StageError(
+                STAGE,
+                f"unknown score config keys {unknown}",
+                None,
+                "remove them from conf/ (see pwtf/score/execute.py ScoreConfig)",
+            )
+        return cls(**data)
+
+
+@dataclass
+class StepRecord:
+    """One executed plan step, in both worlds."""
+
+    step: int
+    subtask: str
+    view: str
+    rows: int
+    success: bool
+    progress: float
+    twin_success: bool | None = None
+    twin_progress: float | None = None
+    episode_success_in_twin: bool = False
+    psnr: float | None = None
+    iou: dict[str, float | None] = field(default_factory=dict)
+    iou_mean: float | None = None
+    irreversible: list[str] = field(default_factory=list)
+
+
+@dataclass
+class ScoreResult:
+    """The outcome of one trial in the ground-truth world."""
+
+    scene: str
+    task: str
+    method: str
+    critic: str
+    seed: int
+    instruction: str
+    success: bool
+    reason: str
+    """Empty on success; else why it failed (irreversible result, refused trajectory, criterion not met)."""
+    final_progress: float
+    success_step: int | None
+    """Plan step after which the criterion first held in the ground-truth world (None: never)."""
+    twin_success: bool
+    twin_final_progress: float | None
+    twin_source: str
+    episode_success_in_twin: bool
+    critic_verdict: bool | None
+    steps: list[StepRecord] = field(default_factory=list)
+    rows_total: int = 0
+    rows_executed: int = 0
+    irreversible: list[str] = field(default_factory=list)
+    grasps: list[dict] = field(default_factory=list)
+    max_joint_speed: float = 0.0
+    """Largest arm joint speed the trajectory commands, rad/s."""
+    timings_s: dict[str, float] = field(default_factory=dict)
+    images: list[dict[str, np.ndarray]] = field(default_factory=list, repr=False)
+    """Per executed step: {'twin': RGB, 'world': RGB} fidelity renders (not saved in metrics)."""
+    frames: list[np.ndarray] = field(default_factory=list, repr=False)
+    """Video frames of the ground-truth execution."""
+    video_view: str = ""
+    previews: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    """Start state of 'twin' and 'world' from the video view (for the report)."""
+
+    @property
+    def psnr_mean(self) -> float | None:
+        return mean_or_none(s.psnr for s in self.steps)
+
+    @property
+    def iou_mean(self) -> float | None:
+        return mean_or_none(s.iou_mean for s in self.steps)
+
+    def metrics(self) -> dict[str, Any]:
+        """metrics.json content (passes ``schemas.check_metrics('score', ...)``)."""
+        import dataclasses
+
+        return {
+            "success": self.success,
+            "final_progress": self.final_progress,
+            "twin_success": self.twin_success,
+            "reason": self.reason,
+            "success_step": self.success_step,
+            "twin_final_progress": self.twin_final_progress,
+            "twin_source": self.twin_source,
+            "episode_success_in_twin": self.episode_success_in_twin,
+            "critic_verdict": self.critic_verdict,
+            "scene": self.scene,
+            "task": self.task,
+            "method": self.method,
+            "critic": self.critic,
+            "seed": self.seed,
+            "instruction": self.instruction,
+            "steps_executed": len(self.steps),
+            "rows_total": self.rows_total,
+            "rows_executed": self.rows_executed,
+            "irreversible": list(self.irreversible),
+            "grasps": list(self.grasps),
+            "max_joint_speed": self.max_joint_speed,
+            "fidelity": {
+                "psnr_mean": self.psnr_mean,
+                "iou_mean": self.iou_mean,
+                "per_step": [dataclasses.asdict(s) for s in self.steps],
+            },
+            "timings_s": dict(self.timings_s),
+        }
+
+
+# ----------------------------------------------------------------------------- inputs
+
+
+@dataclass
+class Inputs:
+    world_json: Path
+    world: World
+    episode_dir: Path
+    episode: Episode
+    twin_json: Path
+    twin: Twin
+    targets: np.ndarray
+    """(rows, 9) joint + finger targets."""
+    plan_step: np.ndarray
+    """(rows,) plan step of each row."""
+    dt: float
+    names: dict[str, str]
+    """Twin object name -> ground-truth name."""
+
+
+def _twin_path(episode_dir: Path, scene: str, cfg: ScoreConfig) -> Path:
+    if cfg.twin_json:
+        return Path(cfg.twin_json)
+    local = episode_dir / "twin.json"
+    if local.is_file():
+        return local
+    return episode_dir.parent.parent / "twin" / scene / "twin.json"
+
+
+def load_inputs(world_json, episode_dir, cfg: ScoreConfig) -> Inputs:
+    """Read and cross-check world.json, the episode folder and the twin; StageError on any mismatch."""
+    from pwtf.plan.mpc import role_name_map
+
+    world_json, episode_dir = Path(world_json), Path(episode_dir)
+    world = schemas.load(world_json, World, stage=STAGE)
+    ep_file = episode_dir / "episode.json"
+    if not ep_file.is_file():
+        raise StageError(
+            STAGE,
+            "the episode is missing (no episode.json)",
+            ep_file,
+            "run the plan stage for this scene first (dvc repro plan@<scene>)",
+        )
+    episode = schemas.load(ep_file, Episode, stage=STAGE)
+    if cfg.scene and episode.scene and episode.scene != cfg.scene:
+        raise StageError(
+            STAGE,
+            f"episode is of scene '{episode.scene}', expected '{cfg.scene}'",
+            ep_file,
+            "score the episode planned for this scene (re-run plan for it)",
+        )
+    twin_json = _twin_path(episode_dir, episode.scene or cfg.scene, cfg)
+    if not twin_json.is_file():
+        raise StageError(
+            STAGE,
+            "the twin the episode was planned in is missing",
+            twin_json,
+            "run the twin stage, or set score.twin_json",
+        )
+    twin = schemas.load(twin_json, Twin, stage=STAGE)
+    if episode.scene and twin.scene and episode.scene != twin.scene:
+        raise StageError(
+            STAGE,
+            f"episode is of scene '{episode.scene}' but the twin is of '{twin.scene}'",
+            ep_file,
+            "plan and score with the twin of the same scene",
+        )
+    if cfg.scene and twin.scene and twin.scene != cfg.scene:
+        raise StageError(STAGE, f"twin is of scene '{twin.scene}', expected '{cfg.scene}'", twin_json)
+    if episode.instruction and world.instruction and episode.instruction != world.instruction:
+        raise StageError(
+            STAGE,
+            f"world.json is of another scene: its instruction is '{world.instruction}' (task "
+            f"'{world.task}'), the episode's is '{episode.instruction}'",
+            world_json,
+            "pass the ground truth of the scene the episode was planned for",
+        )
+    names = role_name_map(world, twin)
+    _check_layout(world, twin, names, cfg, world_json)
+    targets, plan_step, dt = _read_trajectory(episode_dir / "trajectory.json", episode)
+    return Inputs(world_json, world, episode_dir, episode, twin_json, twin, targets, plan_step, dt, names)
+
+
+def _check_layout(world: World, twin: Twin, names: dict[str, str], cfg: ScoreConfig, world_json) -> None:
+    """The goal's objects must exist in both and sit where the twin has them."""
+    from pwtf.twin.export_gt import SCENERY_ROLES
+
+    gt = {o.name: o for o in world.objects}
+    goal_objects = [v for k, v in world.goal.items() if k in ("object", "container") and isinstance(v, str)]
+    mapped = set(names.values())
+    missing = [n for n in goal_objects if n not in gt or n not in mapped]
+    if missing:
+        raise StageError(
+            STAGE,
+            f"the task's objects {missing} are not in both world.json and the twin "
+            f"(twin objects: {[o.name for o in twin.objects]})",
+            world_json,
+            "pass the ground truth of the scene the twin was built from",
+        )
+    for t in twin.objects:
+        if t.name not in names or t.role in SCENERY_ROLES:
+            continue
+        o = gt[names[t.name]]
+        d = float(np.linalg.norm(np.subtract(t.pose.position[:2], o.pose.position[:2])))
+        if d > cfg.pose_tolerance_m:
+            raise StageError(
+                STAGE,
+                f"world.json is of another scene: '{o.name}' is {d * 100:.1f} cm from where the twin has "
+                f"it (tolerance {cfg.pose_tolerance_m * 100:.1f} cm)",
+                world_json,
+                "pass the ground truth of the scene the twin was built from",
+            )
+
+
+def _read_trajectory(path: Path, episode: Episode) -> tuple[np.ndarray, np.ndarray, float]:
+    data = read_json(path, STAGE)
+    if not isinstance(data, dict) or "targets" not in data:
+        raise StageError(STAGE, "trajectory.json has no 'targets'", path, "re-run the plan stage")
+    rows = data["targets"]
+    cols = data.get("columns")
+    if cols is not None and len(cols) != N_COLUMNS:
+        raise StageError(
+            STAGE,
+            f"trajectory does not fit the robot: {len(cols)} columns {cols}, the Franka takes "
+            f"{N_COLUMNS} (7 arm joints + 2 fingers)",
+            path,
+            "plan for the Franka Panda (pwtf.sim.robot)",
+        )
+    bad = [i for i, r in enumerate(rows) if not isinstance(r, list) or len(r) != N_COLUMNS]
+    if bad:
+        i = bad[0]
+        n = len(rows[i]) if isinstance(rows[i], list) else type(rows[i]).__name__
+        raise StageError(
+            STAGE,
+            f"trajectory does not fit the robot: row {i} has {n} joint values, the Franka takes "
+            f"{N_COLUMNS} (7 arm joints + 2 fingers); {len(bad)} of {len(rows)} rows are wrong",
+            path,
+            "plan for the Franka Panda (pwtf.sim.robot)",
+        )
+    targets = np.asarray(rows, float).reshape(-1, N_COLUMNS)
+    if not np.all(np.isfinite(targets)):
+        raise StageError(STAGE, "trajectory has non-finite joint values", path, "re-run the plan stage")
+    steps = data.get("plan_step", [0] * len(rows))
+    if len(steps) != len(rows):
+        raise StageError(STAGE, f"trajectory has {len(rows)} rows but {len(steps)} plan_step entries", path)
+    plan_step = np.asarray(steps, int)
+    known = {s.index for s in episode.steps}
+    unknown = sorted(set(plan_step.tolist()) - known)
+    if unknown:
+        raise StageError(
+            STAGE,
+            f"trajectory rows belong to plan steps {unknown[:5]} that episode.json "
+            f"does not have (it has {sorted(known)}): the files are of different episodes",
+            path,
+            "re-run the plan stage so episode.json and trajectory.json match",
+        )
+    if np.any(np.diff(plan_step) < 0):
+        raise StageError(STAGE, "trajectory plan_step goes backwards", path, "re-run the plan stage")
+    return targets, plan_step, float(data.get("dt", 1.0 / 240.0))
+
+
+def check_limits(targets: np.ndarray, robot, tol: float) -> str:
+    """'' when every row is inside the robot's joint and finger limits, else the first violation."""
+    from pwtf.sim.robot import FINGER_OPEN
+
+    if len(targets) == 0:
+        return ""
+    lower = np.concatenate([robot.lower, [0.0, 0.0]]) - tol
+    upper = np.concatenate([robot.upper, [FINGER_OPEN, FINGER_OPEN]]) + tol
+    bad = (targets < lower) | (targets > upper)
+    if not bad.any():
+        return ""
+    r, j = map(int, np.argwhere(bad)[0])
+    name = f"panda_joint{j + 1}" if j < N_ARM else f"finger_joint{j - N_ARM + 1}"
+    return (
+        f"trajectory_out_of_limits: row {r}: {name} = {targets[r, j]:.4f} outside "
+        f"[{lower[j] + tol:.4f}, {upper[j] - tol:.4f}] ({int(bad.any(1).sum())} rows out of limits)"
+    )
+
+
+# ----------------------------------------------------------------------------- replay
+
+
+class Replayer:
+    """Feeds trajectory rows to a loaded world's Franka, one simulation step per row."""
+
+    def __init__(self, lw, cfg: ScoreConfig, force_stop: bool):
+        from pwtf.sim.robot import FINGERS
+
+        self.lw, self.cfg, self.force_stop = lw, cfg, force_stop
+        self.robot = lw.robot
+        self.fingers = FINGERS
+        self.latched: list[float] | None = None
+        self.grasps: list[dict] = []
+        self.row = 0
+
+    def _finger_contact_force(self) -> tuple[float, float]:
+        out = []
+        body = self.robot.body
+        for f in self.fingers:
+            cs = p.getContactPoints(bodyA=body, linkIndexA=f, physicsClientId=self.lw.client)
+            out.append(float(sum(c[9] for c in cs if c[2] != body)))
+        return out[0], out[1]
+
+    def _fingers(self, targets, force) -> None:
+        for f, t in zip(self.fingers, targets):
+            p.setJointMotorControl2(
+                self.robot.body,
+                f,
+                p.POSITION_CONTROL,
+                targetPosition=float(t),
+                force=float(force),
+                physicsClientId=self.lw.client,
+            )
+
+    def step(self, row: np.ndarray, step_index: int) -> None:
+        cid, robot, cfg = self.lw.client, self.robot, self.cfg
+        p.setJointMotorControlArray(
+            robot.body,
+            list(range(N_ARM)),
+            p.POSITION_CONTROL,
+            targetPositions=row[:N_ARM].tolist(),
+            forces=robot.max_force.tolist(),
+            positionGains=[cfg.position_gain] * N_ARM,
+            physicsClientId=cid,
+        )
+        want = row[N_ARM:]
+        if not self.force_stop:
+            self._fingers(want, cfg.finger_force)
+        else:
+            q = [p.getJointState(robot.body, f, physicsClientId=cid)[0] for f in self.fingers]
+            if self.latched is not None and np.any(want > np.asarray(self.latched) + 1e-4):
+                self.latched = None  # an opening command releases the grasp
+            if self.latched is None:
+                closing = bool(np.all(want < np.asarray(q) - 1e-4))
+                fa, fb = self._finger_contact_force()
+                if closing and min(fa, fb) >= cfg.grasp_force:
+                    # The real gripper stops at the force threshold and holds with it.
+                    self.latched = [max(0.0, v - cfg.grasp_squeeze_m) for v in q]
+                    self.grasps.append(
+                        dict(row=self.row, step=step_index, width=float(sum(q)), force=float(min(fa, fb)))
+                    )
+                    self._fingers(self.latched, cfg.grasp_force)
+                else:
+                    self._fingers(want, cfg.finger_force)
+            else:
+                self._fingers(self.latched, cfg.grasp_force)
+        self.lw.step(1)
+        self.row += 1
+
+    def hold(self, row: np.ndarray, step_index: int, n: int) -> None:
+        for _ in range(n):
+            self.step(row, step_index)
+
+
+# ----------------------------------------------------------------------------- judging
+
+
+def irreversible_results(state, world: World, margin: float) -> list[str]:
+    """Objects off the table (beyond its edge or below its top by ``margin``): irreversible."""
+    table = next((o for o in world.objects if o.role == "table"), None)
+    cx, cy, top = table.pose.position if table is not None else (0.3, 0.0, 0.0)
+    hx, hy = world.table_size[0] / 2, world.table_size[1] / 2
+    out = []
+    for o in world.objects:
+        if o.kind == "static" or o.name not in state.objects:
+            continue
+        x, y, z = state.objects[o.name].position
+        if z < top - margin:
+            out.append(f"irreversible: '{o.name}' fell below the table top (z = {z:.3f} m)")
+        elif abs(x - cx) > hx + margin or abs(y - cy) > hy + margin:
+            out.append(f"irreversible: '{o.name}' was knocked off the table (at x = {x:.3f}, y = {y:.3f} m)")
+    return out
+
+
+def moved_objects(start, now, tol: float) -> set[str]:
+    """Names whose base moved more than ``tol`` (m) or a joint of which moved more than ``tol``."""
+    out = set()
+    for n, s in now.objects.items():
+        if n in start.objects and np.linalg.norm(np.subtract(s.position, start.objects[n].position)) > tol:
+            out.add(n)
+    for key, q in now.joints.items():
+        if key in start.joints and abs(q - start.joints[key]) > tol:
+            out.add(key.split("/")[0])
+    return out
+
+
+def _goal_objects(world: World) -> list[str]:
+    return [v for k, v in world.goal.items() if k in ("object", "container") and isinstance(v, str)]
+
+
+# ----------------------------------------------------------------------------- the trial
+
+
+def _twin_states(tw, inp: Inputs, source: str, state_files: list[Path], cfg: ScoreConfig) -> list:
+    """The twin's state (ground-truth names) after each plan step, without the ground-truth world."""
+    from pwtf.plan.mpc import rename_state
+    from pwtf.tasks.state import capture
+
+    out = []
+    replay = Replayer(tw.lw, cfg, force_stop=False)
+    if source == "replay":
+        p.restoreState(stateId=tw.state_id, physicsClientId=tw.client)
+    for i, s in enumerate(inp.episode.steps):
+        if source == "states":
+            p.restoreState(fileName=str(state_files[i]), physicsClientId=tw.client)
+            p.performCollisionDetection(physicsClientId=tw.client)
+        else:
+            for r in np.flatnonzero(inp.plan_step == s.index):
+                replay.step(inp.targets[r], s.index)
+        out.append(rename_state(capture(tw.lw), inp.names))
+    return out
+
+
+def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) -> ScoreResult:
+    """Replay the episode's trajectory in the ground-truth world and judge it (see module doc)."""
+    from pwtf.plan.mpc import rename_state
+    from pwtf.synth import world as W
+    from pwtf.tasks import get_task
+    from pwtf.tasks.state import capture
+    from pwtf.twin.load import load as load_twin
+
+    cfg = cfg or ScoreConfig()
+    t_all = time.perf_counter()
+    timings: dict[str, float] = {}
+    inp = load_inputs(world_json, episode_dir, cfg)
+    ep, world = inp.episode, inp.world
+    task = get_task(world.task)
+    goal = world.goal
+    steps_by_index = {s.index: s for s in ep.steps}
+
+    # Ground truth with the robot where the twin has it.
+    gt_world = copy.deepcopy(world)
+    gt_world.robot = copy.deepcopy(inp.twin.robot)
+    t0 = time.perf_counter()
+    cid = W.new_client()
+    tw = None
+    try:
+        lw = W.build_world(gt_world, cid, robot=True, base_dir=inp.world_json.parent)
+        W.settle(lw)
+        tw = load_twin(inp.twin_json)
+        timings["load"] = time.perf_counter() - t0
+        state_files = [inp.episode_dir / "states" / f"state_{s.index + 1:03d}.bullet" for s in ep.steps]
+        source = cfg.twin_source
+        if source == "auto":
+            source = "states" if state_files and all(f.is_file() for f in state_files) else "replay"
+        if source == "states":
+            missing = [str(f) for f in state_files if not f.is_file()]
+            if missing:
+                raise StageError(
+                    STAGE,
+                    f"{len(missing)} saved twin states are missing",
+                    missing[0],
+                    "set score.twin_source=replay or re-run the plan stage",
+                )
+        gt_start = capture(lw)
+        twin_start = rename_state(capture(tw.lw), inp.names)
+        limits = check_limits(inp.targets, lw.robot, cfg.limit_tolerance_rad)
+        speeds = (
+            np.abs(np.diff(inp.targets[:, :N_ARM], axis=0)) / inp.dt if len(inp.targets) > 1 else np.zeros(1)
+        )
+        result = ScoreResult(
+            scene=ep.scene or inp.twin.scene,
+            task=world.task,
+            method=ep.method,
+            critic=ep.critic,
+            seed=ep.seed,
+            instruction=ep.instruction,
+            success=False,
+            reason="",
+            final_progress=float(task.progress(gt_start, goal)),
+            success_step=None,
+            twin_success=False,
+            twin_final_progress=None,
+            twin_source=source,
+            episode_success_in_twin=ep.success_in_twin,
+            critic_verdict=ep.critic_verdict,
+            rows_total=int(len(inp.targets)),
+            max_joint_speed=float(speeds.max()) if speeds.size else 0.0,
+        )
+        views = {v.name: v for v in inp.twin.views}
+        video_view = cfg.video_view or (ep.steps[0].view if ep.steps else "front")
+        if video_view not in views and views:
+            video_view = next(iter(views))
+        result.video_view = video_view
+        if cfg.preview_size > 0 and video_view in views:
+            t2 = time.perf_counter()
+            for key, w_ in (("world", lw), ("twin", tw)):
+                result.previews[key] = render_rgb_seg(w_, views[video_view], cfg.preview_size, cfg.show_arm)[
+                    0
+                ]
+            timings["preview"] = time.perf_counter() - t2
+        gt_ids = dict(lw.bodies)
+        twin_ids = {inp.names.get(n, n): b for n, b in tw.bodies.items()}
+        gt_replay = Replayer(lw, cfg, force_stop=True)
+        twin_replay = Replayer(tw.lw, cfg, force_stop=False) if source == "replay" else None
+        if source == "replay":
+            p.restoreState(stateId=tw.state_id, physicsClientId=tw.client)
+        t_sim = t_render = 0.0
+        if limits:
+            result.reason = limits
+        run_steps = [] if limits else [s.index for s in ep.steps]
+        if cfg.video and views and not limits:
+            result.frames.append(render_rgb_seg(lw, views[video_view], cfg.video_size, cfg.show_arm)[0])
+        for k in run_steps:
+            rows = np.flatnonzero(inp.plan_step == k)
+            t1 = time.perf_counter()
+            for r in rows:
+                gt_replay.step(inp.targets[r], k)
+                if twin_replay is not None:
+                    twin_replay.step(inp.targets[r], k)
+                result.rows_executed += 1
+                if cfg.video and views and result.rows_executed % max(cfg.video_every, 1) == 0:
+                    t_sim += time.perf_counter() - t1
+                    t2 = time.perf_counter()
+                    result.frames.append(
+                        render_rgb_seg(lw, views[video_view], cfg.video_size, cfg.show_arm)[0]
+                    )
+                    t_render += time.perf_counter() - t2
+                    t1 = time.perf_counter()
+            last = k == run_steps[-1]
+            if last and cfg.settle_steps > 0 and len(rows):
+                gt_replay.hold(inp.targets[rows[-1]], k, cfg.settle_steps)
+            if source == "states":
+                p.restoreState(fileName=str(state_files[run_steps.index(k)]), physicsClientId=tw.client)
+                p.performCollisionDetection(physicsClientId=tw.client)
+            t_sim += time.perf_counter() - t1
+            gt_state = capture(lw)
+            twin_state = rename_state(capture(tw.lw), inp.names)
+            plan_step = steps_by_index[k]
+            rec = StepRecord(
+                step=k,
+                subtask=plan_step.subtask,
+                view=plan_step.view,
+                rows=int(len(rows)),
+                success=bool(task.success(gt_state, goal)),
+                progress=float(task.progress(gt_state, goal)),
+                twin_success=bool(task.success(twin_state, goal)),
+                twin_progress=float(task.progress(twin_state, goal)),
+                episode_success_in_twin=plan_step.success_in_twin,
+                irreversible=irreversible_results(gt_state, world, cfg.fall_margin_m),
+            )
+            for msg in rec.irreversible:
+                if msg not in result.irreversible:
+                    result.irreversible.append(msg)
+            if rec.success and result.success_step is None:
+                result.success_step = k
+            if cfg.fidelity and plan_step.view in views:
+                t2 = time.perf_counter()
+                view = views[plan_step.view]
+                img_w, seg_w = render_rgb_seg(lw, view, cfg.fidelity_size, cfg.show_arm)
+                img_t, seg_t = render_rgb_seg(tw, view, cfg.fidelity_size, cfg.show_arm)
+                moved = moved_objects(gt_start, gt_state, cfg.moved_tolerance_m)
+                moved |= moved_objects(twin_start, twin_state, cfg.moved_tolerance_m)
+                objs = sorted((moved | set(_goal_objects(world))) & set(gt_ids) & set(twin_ids))
+                rec.psnr = psnr(img_t, img_w)
+                rec.iou = object_ious(seg_t, twin_ids, seg_w, gt_ids, objs)
+                rec.iou_mean = mean_or_none(rec.iou.values())
+                result.images.append({"step": k, "twin": img_t, "world": img_w})
+                t_render += time.perf_counter() - t2
+            result.steps.append(rec)
+            result.final_progress = rec.progress
+            result.twin_final_progress = rec.twin_progress
+        result.grasps = gt_replay.grasps
+        if cfg.video and views and result.frames and result.rows_executed % max(cfg.video_every, 1):
+            result.frames.append(render_rgb_seg(lw, views[video_view], cfg.video_size, cfg.show_arm)[0])
+        final = result.steps[-1] if result.steps else None
+        if cfg.success_when == "final":
+            gt_ok = bool(final and final.success)
+            twin_ok = bool(final and final.twin_success)
+        else:
+            gt_ok = result.success_step is not None
+            twin_ok = any(s.twin_success for s in result.steps)
+        if not result.steps and not limits:
+            # Nothing executed: judge the start state (a task already solved stays solved).
+            gt_ok = bool(task.success(gt_start, goal))
+            twin_ok = bool(task.success(twin_start, goal))
+            result.twin_final_progress = float(task.progress(twin_start, goal))
+        if limits and ep.steps:
+            # The arm refuses the trajectory; the twin's verdict is still worth reporting.
+            twin_states = _twin_states(tw, inp, source, state_files, cfg)
+            verdicts = [bool(task.success(s, goal)) for s in twin_states]
+            twin_ok = verdicts[-1] if cfg.success_when == "final" else any(verdicts)
+            result.twin_final_progress = float(task.progress(twin_states[-1], goal))
+        result.twin_success = twin_ok
+        if limits:
+            result.success = False
+        elif result.irreversible:
+            result.success = False
+            result.reason = result.irreversible[0]
+        elif gt_ok:
+            result.success = True
+        else:
+            twin_note = "it held in the twin" if twin_ok else "it did not hold in the twin either"
+            if not ep.steps or len(inp.targets) == 0:
+                result.reason = "empty_trajectory: the episode executed no motion"
+            else:
+                result.reason = (
+                    f"criterion_not_met: '{task.name}' never held in the ground-truth world after "
+                    f"{len(result.steps)} steps (final progress {result.final_progress:.3f}); {twin_note}"
+                )
+        timings["simulate"] = t_sim
+        timings["render"] = t_render
+        timings["total"] = time.perf_counter() - t_all
+        result.timings_s = timings
+        return result
+    finally:
+        if tw is not None:
+            tw.close()
+        if p.isConnected(cid):
+            p.disconnect(cid)

@@ -1,0 +1,61 @@
+"""The score stage's entry point: execute, judge, write metrics.json and report.html."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+from pwtf import schemas
+from pwtf.io import atomic_path, dumps
+from pwtf.score import media
+from pwtf.score.execute import STAGE, ScoreConfig, ScoreResult, execute_in_world
+from pwtf.score.report import ReportConfig, scene_report
+
+
+def _data_root(episode_dir: Path, cfg: ScoreConfig) -> Path | None:
+    if cfg.data_root:
+        return Path(cfg.data_root)
+    # data/plan/<scene> -> data
+    ep = Path(episode_dir).resolve()
+    return ep.parent.parent if ep.parent.name == "plan" else None
+
+
+def main(
+    world_json,
+    episode_dir,
+    out_dir,
+    cfg: ScoreConfig | Mapping | None = None,
+    report_cfg: ReportConfig | None = None,
+) -> dict:
+    """Score the episode in ``episode_dir`` in the ground truth ``world_json``.
+
+    Writes ``out_dir`` as a whole, atomically: ``metrics.json`` (checked against
+    ``schemas.check_metrics('score', ...)``), ``report.html`` (self-contained) and, when frames were
+    recorded, ``execution.mp4`` (or ``execution.gif``). Returns the metrics. Input problems raise
+    :class:`pwtf.io.StageError`; a failed trial is a metrics.json with ``success: false`` and its
+    ``reason``.
+    """
+    if cfg is None or isinstance(cfg, Mapping):
+        cfg = ScoreConfig.from_dict(cfg or {})
+    report_cfg = report_cfg or ReportConfig()
+    result: ScoreResult = execute_in_world(world_json, episode_dir, cfg)
+    metrics = result.metrics()
+    schemas.check_metrics(STAGE, metrics, Path(out_dir) / "metrics.json")
+    video = media.video(result.frames, report_cfg.video_fps) if result.frames else None
+    page = scene_report(
+        result,
+        metrics,
+        scene=cfg.scene or result.scene,
+        data_root=_data_root(episode_dir, cfg),
+        episode_dir=episode_dir,
+        cfg=report_cfg,
+        video=video,
+    )
+    with atomic_path(out_dir, STAGE) as tmp:
+        tmp.mkdir(parents=True)
+        (tmp / "metrics.json").write_text(dumps(metrics))
+        (tmp / "report.html").write_text(page)
+        if video is not None:
+            ext = "mp4" if video[1] == "video/mp4" else "gif"
+            (tmp / f"execution.{ext}").write_bytes(video[0])
+    return metrics

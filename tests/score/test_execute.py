@@ -1,0 +1,157 @@
+"""Executing episodes in the ground-truth world: verdicts, reasons, input errors, fidelity."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+from score_helpers import copy_episode
+
+from pwtf import schemas
+from pwtf.io import StageError
+from pwtf.schemas import World
+from pwtf.score.execute import ScoreConfig, execute_in_world, irreversible_results
+from pwtf.score.stage import main
+from pwtf.tasks.state import ObjectState, SceneState
+
+FAST = dict(fidelity=False, video=False, preview_size=0)
+
+
+@pytest.fixture(scope="module")
+def good_out(spacebar_twin, episodes, tmp_path_factory):
+    out = tmp_path_factory.mktemp("score") / "good"
+    metrics = main(spacebar_twin[0], episodes["good"], out, {"scene": "press_spacebar_0"})
+    return out, metrics
+
+
+def test_good_episode_succeeds_in_world(good_out):
+    out, m = good_out
+    assert json.loads((out / "metrics.json").read_text()) == json.loads(json.dumps(m))
+    schemas.check_metrics("score", m)
+    assert m["success"] is True and m["reason"] == ""
+    assert m["twin_success"] is True and m["episode_success_in_twin"] is True
+    assert m["success_step"] == m["steps_executed"] - 1
+    assert m["final_progress"] > 0.95
+    assert m["rows_executed"] == m["rows_total"] > 0
+    assert m["irreversible"] == []
+    # Future fidelity: the ground-truth twin predicts the world closely.
+    fid = m["fidelity"]
+    assert len(fid["per_step"]) == m["steps_executed"]
+    assert fid["psnr_mean"] > 30 and fid["iou_mean"] > 0.9
+    assert all("keyboard" in s["iou"] for s in fid["per_step"])
+    assert (out / "report.html").is_file() and (out / "execution.mp4").stat().st_size > 0
+
+
+def test_noop_episode_fails_with_reason(spacebar_twin, episodes):
+    r = execute_in_world(spacebar_twin[0], episodes["noop"], ScoreConfig(preview_size=0, video=False))
+    assert r.success is False and r.twin_success is False
+    assert r.reason.startswith("criterion_not_met") and "did not hold in the twin" in r.reason
+    assert r.success_step is None and len(r.steps) == 2
+    assert r.steps[0].psnr is not None
+
+
+def test_empty_episode_is_a_recorded_failure(spacebar_twin, episodes, tmp_path):
+    m = main(spacebar_twin[0], episodes["empty"], tmp_path / "out", FAST)
+    assert m["success"] is False and m["reason"].startswith("empty_trajectory")
+    assert m["steps_executed"] == 0 and m["rows_total"] == 0
+
+
+def test_replay_in_twin_agrees_with_saved_states(spacebar_twin, episodes):
+    r = execute_in_world(spacebar_twin[0], episodes["good"], ScoreConfig(twin_source="replay", **FAST))
+    assert r.twin_source == "replay" and r.twin_success and r.success
+    assert r.twin_final_progress == pytest.approx(r.final_progress, abs=0.05)
+
+
+def test_wrong_joint_count_is_a_clear_error(spacebar_twin, episodes, tmp_path):
+    def drop_joint(t):
+        t["targets"] = [row[:6] + row[7:] for row in t["targets"]]
+        t["columns"] = t["columns"][:6] + t["columns"][7:]
+
+    ep = copy_episode(episodes["good"], tmp_path / "ep", edit_trajectory=drop_joint)
+    with pytest.raises(StageError, match="does not fit the robot: 8 columns"):
+        execute_in_world(spacebar_twin[0], ep, ScoreConfig(**FAST))
+
+    def bad_row(t):
+        t.pop("columns")
+        t["targets"][3] = t["targets"][3] + [0.0]
+
+    ep = copy_episode(episodes["good"], tmp_path / "ep2", edit_trajectory=bad_row)
+    with pytest.raises(StageError, match="row 3 has 10 joint values"):
+        execute_in_world(spacebar_twin[0], ep, ScoreConfig(**FAST))
+
+
+def test_out_of_limits_trajectory_is_a_recorded_failure(spacebar_twin, episodes, tmp_path):
+    def bend(t):
+        t["targets"][10][3] = 0.5  # panda_joint4 lives in [-3.07, -0.07]
+
+    ep = copy_episode(episodes["good"], tmp_path / "ep", edit_trajectory=bend)
+    r = execute_in_world(spacebar_twin[0], ep, ScoreConfig(**FAST))
+    assert r.success is False and r.rows_executed == 0
+    assert r.reason.startswith("trajectory_out_of_limits: row 10: panda_joint4")
+    # The twin's verdict is still reported (the planner thought it succeeded).
+    assert r.twin_success is True
+
+
+def test_mismatched_scene_is_a_clear_error(spacebar_twin, episodes, tmp_path):
+    world_json = spacebar_twin[0]
+    with pytest.raises(StageError, match="episode is of scene 'press_spacebar_0', expected 'other'"):
+        execute_in_world(world_json, episodes["good"], ScoreConfig(scene="other", **FAST))
+
+    ep = copy_episode(
+        episodes["good"], tmp_path / "ep", edit_episode=lambda e: e.update(scene="cucumber_basket_3")
+    )
+    with pytest.raises(StageError, match="but the twin is of 'press_spacebar_0'"):
+        execute_in_world(world_json, ep, ScoreConfig(**FAST))
+
+    with pytest.raises(StageError, match="no episode.json"):
+        execute_in_world(world_json, tmp_path / "nothing", ScoreConfig(**FAST))
+
+    def ep_rows_of_other_episode(t):
+        t["plan_step"] = [s + 7 for s in t["plan_step"]]
+
+    ep = copy_episode(episodes["good"], tmp_path / "ep3", edit_trajectory=ep_rows_of_other_episode)
+    with pytest.raises(StageError, match="different episodes"):
+        execute_in_world(world_json, ep, ScoreConfig(**FAST))
+
+
+def test_world_of_another_scene_is_a_clear_error(spacebar_twin, episodes, tmp_path):
+    data = json.loads(spacebar_twin[0].read_text())
+    moved = json.loads(json.dumps(data))
+    kb = next(o for o in moved["objects"] if o["name"] == "keyboard")
+    kb["pose"]["position"][0] += 0.2
+    (tmp_path / "moved").mkdir()
+    (tmp_path / "moved" / "world.json").write_text(json.dumps(moved))
+    with pytest.raises(StageError, match="another scene: 'keyboard' is 20.0 cm"):
+        execute_in_world(tmp_path / "moved" / "world.json", episodes["good"], ScoreConfig(**FAST))
+
+    other = dict(data, task="cucumber_basket", instruction="Put the green cucumber into the basket")
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "world.json").write_text(json.dumps(other))
+    with pytest.raises(StageError, match="world.json is of another scene"):
+        execute_in_world(tmp_path / "other" / "world.json", episodes["good"], ScoreConfig(**FAST))
+
+
+def test_missing_twin_is_a_clear_error(spacebar_twin, episodes, tmp_path):
+    ep = tmp_path / "ep"
+    shutil.copytree(episodes["good"], ep)
+    (ep / "twin.json").unlink()
+    with pytest.raises(StageError, match="twin the episode was planned in is missing"):
+        execute_in_world(spacebar_twin[0], ep, ScoreConfig(**FAST))
+
+
+def test_objects_off_the_table_are_irreversible(spacebar_twin):
+    world = schemas.load(spacebar_twin[0], World)
+    kb = next(o for o in world.objects if o.name == "keyboard")
+    ok = SceneState(objects={"keyboard": ObjectState(kb.pose.position, kb.pose.quaternion)})
+    assert irreversible_results(ok, world, 0.03) == []
+    fallen = SceneState(objects={"keyboard": ObjectState([0.9, 0.2, -0.4], [0, 0, 0, 1])})
+    (msg,) = irreversible_results(fallen, world, 0.03)
+    assert msg.startswith("irreversible: 'keyboard' fell below the table top")
+    off = SceneState(objects={"keyboard": ObjectState([1.2, 0.0, 0.01], [0, 0, 0, 1])})
+    assert "knocked off the table" in irreversible_results(off, world, 0.03)[0]
+
+
+def test_config_rejects_unknown_keys():
+    with pytest.raises(StageError, match="unknown score config keys"):
+        ScoreConfig.from_dict({"grasp_forse": 3})
