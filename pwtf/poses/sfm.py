@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import os
+import shutil
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -260,14 +261,17 @@ def run(image_dir: Path, names: list[str], work_dir: Path, cfg: SfmConfig = SfmC
     work_dir.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
 
+    features = work_dir / "features.db"
+    if features.exists():
+        features.unlink()
+    t = time.perf_counter()
+    extract(features, image_dir, names, cfg)
+    timings["extract"] = time.perf_counter() - t
+    log.info("extract: %d images, %.1f s", len(names), timings["extract"])
+
     def attempt(matcher: str, tag: str):
         db = work_dir / f"database_{matcher}.db"
-        if db.exists():
-            db.unlink()
-        t = time.perf_counter()
-        extract(db, image_dir, names, cfg)
-        timings[f"extract{tag}"] = time.perf_counter() - t
-        log.info("extract: %d images, %.1f s", len(names), timings[f"extract{tag}"])
+        shutil.copyfile(features, db)  # the fallback re-matches without re-extracting
         t = time.perf_counter()
         match(db, cfg, matcher)
         timings[f"match{tag}"] = time.perf_counter() - t
