@@ -18,7 +18,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -597,4 +597,3 @@ def film(world: World, scene: SceneConfig, scan: ScanConfig, out: Path) -> dict:
 
 
 __all__ = ["ScanConfig", "SceneConfig", "main", "film", "render", "trajectory", "measure_pixel_offset"]
-_ = field  # dataclass helpers kept for subclasses

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 import pybullet_data
+import trimesh
 
 from pwtf import board as board_mod
 from pwtf.io import StageError
@@ -309,8 +310,6 @@ def make_distractor(assets: AssetWriter, rng: np.random.Generator, index: int) -
         z = half[2]
     else:
         r, h = float(rng.uniform(0.02, 0.035)), float(rng.uniform(0.04, 0.09))
-        import trimesh
-
         mesh = trimesh.creation.cylinder(radius=r, height=h, sections=32)
         coll, radius, inertia, z = [], r, M.box_inertia((r, r, h / 2)), h / 2
     tex = make_texture(rng, 512, spread=0.7, shapes=200)

@@ -213,3 +213,24 @@ def test_output_under_a_file_is_reported(tmp_path):
     with pytest.raises(StageError) as e:
         S.main(SCENE, CLEAN, f / "scene")
     assert str(f) in str(e.value)
+
+
+@pytest.mark.slow
+def test_default_scan_full_size(tmp_path):
+    """The default profile: 90 frames at 640x480 with every artefact on (minutes on 2 cores)."""
+    m = S.main({"task": "press_spacebar", "seed": 3, "distractors": 2}, S.ScanConfig(), tmp_path / "s")
+    assert (m["frames"], m["width"], m["height"]) == (90, 640, 480)
+    assert S.count_frames(tmp_path / "s" / "scan.mp4") == 90
+    assert m["board_visible_fraction"] > 0.8
+    world = schemas.load(tmp_path / "s" / "gt" / "world.json", schemas.World)
+    spec = board.BoardSpec(world.board.inner_cols, world.board.inner_rows, world.board.square_m)
+    cap = cv2.VideoCapture(str(tmp_path / "s" / "scan.mp4"))
+    found = 0
+    for _ in range(0, 90, 10):
+        ok, frame = cap.read()
+        for _ in range(9):
+            cap.read()
+        found += ok and board.detect(cv2.cvtColor(frame, cv2.COLOR_BGR2RGB), spec) is not None
+    cap.release()
+    # Through noise, blur, exposure drift, distortion and mp4 compression, OpenCV still finds it.
+    assert found >= 5, found
