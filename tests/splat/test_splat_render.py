@@ -153,12 +153,12 @@ def test_gradients_match_finite_differences():
 
 
 def test_median_depth_matches_pybullet_mesh():
-    """Dense camera-facing-ish surfels on a tilted box vs pybullet's depth of the same box.
+    """Dense surfels on a tilted box vs pybullet's depth render of the same box.
 
-    pybullet's TinyRenderer, fed ``geometry.pybullet_projection_matrix(K)``, samples pixel (i, j)
-    along the ray of OpenCV pixel (i - 0.5, j + 0.5): its principal point is effectively
-    (cx + 0.5, cy - 0.5) = (W/2, H/2 - 1) for a centred K (measured: depth error exactly 0 with
-    that shift, 1-3 mm without at this size). The test renders the surfels with that shifted K.
+    TinyRenderer's principal point is effectively (W/2, H/2 - 1); pwtf.geometry's projection
+    matrix compensates, so pybullet's pixel (i, j) samples the ray of OpenCV pixel (i, j). Measured
+    before that fix: pybullet matched OpenCV pixel (i - 0.5, j + 0.5) exactly (a 0.7 px shift, 1.5 mm
+    mean depth error here). The test also checks that such a shift would be caught.
     """
     pb = pytest.importorskip("pybullet")
     from scipy import ndimage
@@ -206,10 +206,7 @@ def test_median_depth_matches_pybullet_mesh():
     nrm = rot.apply(np.concatenate(nrm))
     g = from_points(pts, np.full_like(pts, 0.5), normals=nrm, opacity=0.99)
     g = g.replace(log_scales=torch.full((len(pts), 2), float(np.log(1.5 * h)), dtype=torch.float32))
-    K_pb = Kb.copy()
-    K_pb[0, 2] += 0.5
-    K_pb[1, 2] -= 0.5
-    out = render(g, K_pb, c2w, Wb, Hb, backend="torch")
+    out = render(g, Kb, c2w, Wb, Hb, backend="torch")
     med = out.median_depth.numpy()
     # Compare on faces, 4+ px from silhouettes and creases: within 2-3 px of a crease the surfels of
     # one face overhang the edge (Gaussian tails past the last row) and sit in front of the other
@@ -225,9 +222,12 @@ def test_median_depth_matches_pybullet_mesh():
     )
     assert np.median(err) < 1e-5 and err.max() < 1e-3, (np.median(err), err.max())
     assert (out.alpha.numpy()[flat] > 0.99).all()
-    # the shift matters: the unshifted K is measurably worse
-    err0 = np.abs(render(g, Kb, c2w, Wb, Hb, backend="numba").median_depth.numpy() - depth_pb)[flat]
-    print(f"without the half-pixel shift: mean {err0.mean() * 1e3:.3f} mm, max {err0.max() * 1e3:.3f} mm")
+    # a (+0.5, -0.5) px principal-point error (the old TinyRenderer offset) is measurably worse
+    K_off = Kb.copy()
+    K_off[0, 2] += 0.5
+    K_off[1, 2] -= 0.5
+    err0 = np.abs(render(g, K_off, c2w, Wb, Hb, backend="numba").median_depth.numpy() - depth_pb)[flat]
+    print(f"with a (0.5, -0.5) px shift: mean {err0.mean() * 1e3:.3f} mm, max {err0.max() * 1e3:.3f} mm")
     assert err0.mean() > 2 * err.mean()
 
 

@@ -17,16 +17,13 @@ WHITE = (1.0, 1.0, 1.0)  # TinyRenderer's empty background
 def textured_scene(W=64, H=48, n_views=12, f=55.0, radius=0.5, height=0.35):
     """RGB (V,H,W,3), depth (V,H,W; 0 = sky), K, c2ws of a textured pybullet tabletop.
 
-    pybullet samples pixel (i, j) on the ray of OpenCV pixel (i - 0.5, j + 0.5) (see the renderer
-    tests), so it is given a K shifted by (-0.5, +0.5) to produce images that match ``K`` exactly.
+    pwtf.geometry's projection matrix makes TinyRenderer's pixels match ``K`` (checked in the
+    renderer tests against a box's depth to < 1 mm).
     """
     pb = pytest.importorskip("pybullet")
     import pybullet_data
 
     K = geometry.intrinsics(f, f, (W - 1) / 2, (H - 1) / 2)
-    K_pb = K.copy()
-    K_pb[0, 2] -= 0.5
-    K_pb[1, 2] += 0.5
     near, far = 0.05, 5.0
     cid = pb.connect(pb.DIRECT)
     try:
@@ -56,7 +53,7 @@ def textured_scene(W=64, H=48, n_views=12, f=55.0, radius=0.5, height=0.35):
                 W,
                 H,
                 geometry.pybullet_view_matrix(c2w),
-                geometry.pybullet_projection_matrix(K_pb, W, H, near, far),
+                geometry.pybullet_projection_matrix(K, W, H, near, far),
                 renderer=pb.ER_TINY_RENDERER,
                 physicsClientId=cid,
             )
