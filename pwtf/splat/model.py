@@ -146,6 +146,25 @@ class Gaussians:
     def from_state_dict(state: dict[str, Tensor]) -> Gaussians:
         return Gaussians(**{f.name: state[f.name] for f in dataclasses.fields(Gaussians)})
 
+    def transformed(self, T, mask: Tensor | None = None) -> Gaussians:
+        """Surfels moved by a rigid 4x4 world transform ``T`` (e.g. a simulated object pose change).
+
+        Only rows in ``mask`` (N,) bool move (default: all). Means and orientations are exact; SH
+        bands above 0 are not rotated (view-dependent colour stays in the old frame).
+        """
+        T = torch.as_tensor(np.asarray(T) if not isinstance(T, Tensor) else T).to(self.device, self.dtype)
+        R, t = T[:3, :3], T[:3, 3]
+        q_T = torch.as_tensor(
+            rotmat_to_quat(R.detach().cpu().numpy()[None]), dtype=self.dtype, device=self.device
+        )
+        means = self.means @ R.T + t
+        quats = quat_multiply(q_T.expand_as(self.quats), self.quats)
+        if mask is not None:
+            m = mask.to(self.device)[:, None]
+            means = torch.where(m, means, self.means)
+            quats = torch.where(m, quats, self.quats)
+        return self.replace(means=means, quats=quats)
+
     def colors(self, view_dirs: Tensor | None = None) -> Tensor:
         """(N,3) RGB, clamped at 0. ``view_dirs`` (N,3) unit vectors camera -> surfel (needed if degree > 0)."""
         return sh_to_rgb(self.sh_dc, self.sh_rest, view_dirs)
@@ -164,6 +183,21 @@ def quat_to_rotmat(quats: Tensor) -> Tensor:
         ],
         dim=-1,
     ).reshape(q.shape[:-1] + (3, 3))  # fmt: skip
+
+
+def quat_multiply(a: Tensor, b: Tensor) -> Tensor:
+    """Hamilton product of (N,4) wxyz quaternions: rotation ``a`` after rotation ``b``."""
+    aw, ax, ay, az = a.unbind(-1)
+    bw, bx, by, bz = b.unbind(-1)
+    return torch.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        dim=-1,
+    )
 
 
 def rotmat_to_quat(R: np.ndarray) -> np.ndarray:

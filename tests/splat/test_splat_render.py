@@ -237,3 +237,17 @@ def test_gaussians_validation():
         Gaussians(**{**g.state_dict(), "log_scales": torch.zeros(5, 3)})
     assert torch.allclose(g.colors()[:, 0], 0.5 + 0.28209479177387814 * g.sh_dc[:, 0])
     assert float(rgb_to_sh_dc(0.5)) == 0.0
+
+
+def test_rigid_transform_moves_the_image():
+    """Moving surfels by T renders like moving the camera by T^-1."""
+    g = _scene(seed=6)
+    T = np.eye(4)
+    T[:3, :3] = geometry.look_at([0, 0, 0], [0.3, 1.0, 0.2])[:3, :3]
+    T[:3, 3] = [0.05, -0.02, 0.03]
+    a = render(g.transformed(T), K, C2W, W, H, backend="numba")
+    b = render(g, K, np.linalg.inv(T) @ C2W, W, H, backend="numba")
+    assert float((a.rgb - b.rgb).abs().max()) < 1e-4
+    assert float((a.median_depth - b.median_depth).abs().max()) < 1e-4
+    half = g.transformed(T, mask=torch.arange(len(g)) < 10)
+    assert torch.equal(half.means[10:], g.means[10:]) and not torch.equal(half.means[:10], g.means[:10])
