@@ -11,4 +11,4 @@ import seg_scene  # noqa: E402
 @pytest.fixture(scope="session")
 def cucumber_scene(tmp_path_factory):
     """cucumber_basket seed 0: ground-truth world, TSDF mesh of true depth, cameras (~25 s)."""
-    return seg_scene.make_scene(tmp_path_factory.mktemp("cucumber_scene"))
+    return seg_scene.cached_scene(tmp_path_factory)

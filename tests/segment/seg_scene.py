@@ -136,3 +136,53 @@ def flat_scene(spill: bool = True, box: bool = True) -> trimesh.Trimesh:
         b.visual.vertex_colors = np.tile([40, 60, 200, 255], (len(b.vertices), 1)).astype(np.uint8)
         parts.append(b)
     return trimesh.util.concatenate(parts)
+
+
+_CACHE: dict = {}
+
+
+def cached_scene(tmp_path_factory, task: str = "cucumber_basket", seed: int = 0) -> dict:
+    """:func:`make_scene` once per pytest session (tests/segment and tests/twin share it)."""
+    if (task, seed) not in _CACHE:
+        _CACHE[(task, seed)] = make_scene(tmp_path_factory.mktemp(f"{task}_{seed}_scene"), task, seed)
+    return _CACHE[(task, seed)]
+
+
+def surface_gaussians(world_json: Path, names, count: int = 3000, seed: int = 0):
+    """Test Gaussians on the true surfaces (objects + the table around them) with their true owner
+    (1-based index into ``names``, 0 = table): a stand-in for the splat stage's output."""
+    from pwtf.splat.model import from_points
+
+    rng = np.random.default_rng(seed)
+    pts, owner = [], []
+    solids = []
+    for k, name in enumerate(names):
+        gt = true_surface(world_json, name)
+        solids.append(gt)
+        p_, _ = trimesh.sample.sample_surface(gt, count, seed=seed + k)
+        pts.append(p_)
+        owner.append(np.full(len(p_), k + 1))
+    lo = np.min([s.bounds[0] for s in solids], 0) - 0.08
+    hi = np.max([s.bounds[1] for s in solids], 0) + 0.08
+    xy = rng.uniform(lo[:2], hi[:2], (2 * count, 2))
+    table = np.c_[xy, np.zeros(len(xy))]
+    under = np.zeros(len(table), bool)
+    for s in solids:
+        under |= _inside(s, table + [0.0, 0.0, 0.002])
+    pts.append(table[~under])
+    owner.append(np.zeros(int((~under).sum()), int))
+    pts, owner = np.concatenate(pts), np.concatenate(owner)
+    pts = pts + rng.normal(0.0, 0.001, pts.shape)
+    colors = np.where(owner[:, None] > 0, [0.2, 0.6, 0.2], [0.5, 0.4, 0.3])
+    return from_points(pts, colors, normals="up", object_id=np.zeros(len(pts), np.int64)), owner
+
+
+def _inside(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
+    import open3d as o3d
+    import open3d.core as o3c
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3c.Tensor(np.asarray(mesh.vertices, np.float32)), o3c.Tensor(np.asarray(mesh.faces, np.uint32))
+    )
+    return scene.compute_occupancy(o3c.Tensor(points.astype(np.float32))).numpy() > 0.5

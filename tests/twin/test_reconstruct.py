@@ -1,0 +1,126 @@
+"""The reconstructed twin of a TSDF mesh fused from true depth of cucumber_basket seed 0."""
+
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "segment"))
+
+import seg_scene  # noqa: E402
+
+from pwtf import schemas  # noqa: E402
+from pwtf.io import StageError  # noqa: E402
+from pwtf.segment import SegmentConfig  # noqa: E402
+from pwtf.segment.naming import oracle_points  # noqa: E402
+from pwtf.segment.plane import Plane  # noqa: E402
+from pwtf.splat.ply import read_ply, write_ply  # noqa: E402
+from pwtf.twin import reconstruct as R  # noqa: E402
+from pwtf.twin.load import load  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    scene = seg_scene.cached_scene(tmp_path_factory)
+    root = tmp_path_factory.mktemp("recon")
+    gauss, owner = seg_scene.surface_gaussians(scene["world_json"], ["cucumber", "basket"])
+    write_ply(root / "gaussians.ply", gauss)
+    # ORACLE namer: the objects' true positions stand in for a VLM pointing at them.
+    seg = SegmentConfig(
+        movable=["cucumber"], targets=["basket"], points=oracle_points(scene["world_json"]), views=36
+    )
+    cfg = R.ReconstructConfig(segment=seg)
+    t0 = time.perf_counter()
+    twin_json = R.main(
+        scene["mesh"],
+        root / "gaussians.ply",
+        scene["cameras"],
+        scene["instruction"],
+        None,
+        root / "twin",
+        cfg,
+        scene="cucumber_basket_0",
+        ground_truth_world=scene["world_json"],
+    )
+    seconds = time.perf_counter() - t0
+    return {"twin_json": twin_json, "cfg": cfg, "owner": owner, "seconds": seconds, "root": root}
+
+
+def test_objects_match_the_ground_truth(built):
+    metrics = json.loads((built["twin_json"].parent / "metrics.json").read_text())
+    gt = metrics["ground_truth"]
+    print(f"\nreconstruction ({built['seconds']:.1f} s): {json.dumps(gt, indent=1)}")
+    print("per object:", json.dumps(metrics["objects"], indent=1))
+    cuc, bas = gt["cucumber"], gt["basket"]
+    # Seen: cucumber F 0.996, centroid 1.2 mm, volume +2.5 %, IoU 0.89; basket F 0.96, IoU 0.74.
+    assert cuc["fscore_5mm"] >= 0.8 and cuc["centroid_error_mm"] <= 5.0
+    assert abs(cuc["volume_error_pct"]) < 20 and cuc["volume_iou"] > 0.7
+    assert bas["fscore_5mm"] >= 0.8 and bas["centroid_error_mm"] <= 10.0 and bas["volume_iou"] > 0.5
+    assert metrics["settle"]["displacement_mm_max"] < 2.0
+
+
+def test_twin_manifest(built):
+    twin = schemas.load(built["twin_json"], schemas.Twin)
+    assert twin.source == "reconstruction"
+    assert [(o.name, o.role) for o in twin.objects] == [("cucumber", "movable"), ("basket", "target")]
+    for o in twin.objects:
+        assert not Path(o.urdf).is_absolute() and (built["twin_json"].parent / o.urdf).is_file()
+        assert (built["twin_json"].parent / o.gaussians).is_file()
+        assert o.lateral_friction == built["cfg"].friction
+    masses = {o.name: o.mass for o in twin.objects}
+    assert 0.05 < masses["cucumber"] < 0.3 and 0.3 < masses["basket"] < 1.5, masses
+    assert [v.name for v in twin.views] == ["front", "left", "right", "top"]
+    assert (built["twin_json"].parent / "segmentation.png").is_file()
+
+
+def test_loads_from_a_copied_folder_and_settles(built, tmp_path):
+    copy = tmp_path / "moved"
+    shutil.copytree(built["twin_json"].parent, copy)
+    tw = load(copy / "twin.json")
+    try:
+        disp = tw.settle_stats["displacement_mm"]
+        print(f"\nsettle: {tw.settle_stats}")
+        assert set(disp) >= {"cucumber", "basket", "background"}
+        assert max(disp[n] for n in ("cucumber", "basket")) < 2.0
+        assert tw.robot is not None
+    finally:
+        tw.close()
+
+
+def test_gaussians_anchored_in_object_frames(built):
+    twin = schemas.load(built["twin_json"], schemas.Twin)
+    owner = built["owner"]
+    base = built["twin_json"].parent
+    for k, o in enumerate(twin.objects):
+        g = read_ply(base / o.gaussians)
+        n_true = int((owner == k + 1).sum())
+        assert 0.9 * n_true < len(g) < 1.1 * n_true, (o.name, len(g), n_true)
+        assert set(g.object_id.tolist()) == {k + 1}
+        centre = g.means.numpy().mean(0)
+        assert np.linalg.norm(centre[:2]) < 0.02  # object-local: around the base frame
+    bg = read_ply(base / twin.background_gaussians)
+    assert abs(len(bg) - int((owner == 0).sum())) < 0.05 * len(bg)
+
+
+def test_open_surface_becomes_a_closed_solid():
+    box = trimesh.creation.box([0.1, 0.06, 0.04]).subdivide().subdivide()
+    box.apply_translation([0, 0, 0.02])
+    box.update_faces(box.triangles_center[:, 2] > 1e-4)  # no bottom, as a TSDF surface on a table
+    box.remove_unreferenced_vertices()
+    solid = R.solid_from_surface(box, Plane(np.array([0.0, 0.0, 1.0]), 0.0), 0.002, smooth=0)
+    assert solid.volume == pytest.approx(0.1 * 0.06 * 0.04, rel=0.05)
+    assert solid.mesh.is_watertight
+    assert np.allclose(solid.centroid, [0, 0, 0.02], atol=0.002)
+
+
+def test_empty_mesh_is_a_clear_error(tmp_path):
+    path = tmp_path / "scene.ply"
+    trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), int)).export(path)
+    with pytest.raises(StageError, match="empty"):
+        R.main(path, None, None, "x", None, tmp_path / "twin", R.ReconstructConfig())
+    assert not (tmp_path / "twin").exists()
