@@ -44,3 +44,13 @@ def episodes(spacebar_twin, tmp_path_factory):
     for two steps, 'empty' has no step."""
     root = tmp_path_factory.mktemp("episodes")
     return {k: _episode(spacebar_twin, root, k) for k in ("good", "noop", "empty")}
+
+
+@pytest.fixture(scope="session")
+def good_out(spacebar_twin, episodes, tmp_path_factory):
+    """(out_dir, metrics) of the score stage's main() on the good episode."""
+    from pwtf.score.stage import main
+
+    out = tmp_path_factory.mktemp("score") / "good"
+    metrics = main(spacebar_twin[0], episodes["good"], out, {"scene": "press_spacebar_0"})
+    return out, metrics

@@ -18,13 +18,6 @@ from pwtf.tasks.state import ObjectState, SceneState
 FAST = dict(fidelity=False, video=False, preview_size=0)
 
 
-@pytest.fixture(scope="module")
-def good_out(spacebar_twin, episodes, tmp_path_factory):
-    out = tmp_path_factory.mktemp("score") / "good"
-    metrics = main(spacebar_twin[0], episodes["good"], out, {"scene": "press_spacebar_0"})
-    return out, metrics
-
-
 def test_good_episode_succeeds_in_world(good_out):
     out, m = good_out
     assert json.loads((out / "metrics.json").read_text()) == json.loads(json.dumps(m))
