@@ -20,6 +20,7 @@ stages:
         - data/config/${item}/mesh.yaml
         - data/config/${item}/segment.yaml
         - data/config/${item}/twin.yaml
+        - data/config/${item}/twin_gt.yaml
         - data/config/${item}/plan.yaml
         - data/config/${item}/score.yaml
 
@@ -54,3 +55,34 @@ stages:
         - pwtf/board.py
       outs:
         - data/poses/${item}
+
+  twin_gt:
+    foreach: ${scenes}
+    do:
+      cmd: python stages/twin_gt.py ${item}
+      deps:
+        - data/config/${item}/twin_gt.yaml
+        - data/scenes/${item}
+        - stages/twin_gt.py
+        - stages/_stage.py
+        - pwtf/twin
+      outs:
+        - data/twin_gt/${item}
+
+  plan:
+    foreach: ${scenes}
+    do:
+      cmd: python stages/plan.py ${item}
+      deps:
+        - data/config/${item}/plan.yaml
+        - data/twin_gt/${item}
+        # the oracle reads only the task's goal specification from it, never object states
+        - data/scenes/${item}/gt/world.json
+        - stages/plan.py
+        - stages/_stage.py
+        - pwtf/plan
+        - pwtf/sim
+        - pwtf/vlm
+        - pwtf/tasks
+      outs:
+        - data/episodes/${item}

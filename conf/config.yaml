@@ -11,3 +11,16 @@ defaults:
 scan:
   width: ${resolution.width}
   height: ${resolution.height}
+
+# Hydra's own output folders for `stages/plan.py --multirun ...` (outside DVC's outputs).
+hydra:
+  run:
+    dir: sweeps/runs/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: sweeps/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}
+
+# The critic's response cache lives outside DVC's outputs, shareable between runs and machines.
+plan:
+  critic:
+    cache_dir: ${oc.env:PWTF_CRITIC_CACHE,.critic_cache}

@@ -98,6 +98,43 @@ def _poses_default():
     return PosesConfig()
 
 
+def _gt_twin_default():
+    from pwtf.twin.export_gt import GtTwinConfig
+
+    return GtTwinConfig()
+
+
+@dataclass
+class TwinStageConfig:
+    gt: Any = field(default_factory=_gt_twin_default)
+    """pwtf.twin.export_gt.GtTwinConfig: the twin exported from ground truth (upper bound)."""
+
+
+def _mpc_default():
+    from pwtf.plan.mpc import MpcConfig
+
+    return MpcConfig()
+
+
+def _critic_default():
+    from pwtf.vlm import CriticConfig
+
+    return CriticConfig(backend="oracle")
+
+
+@dataclass
+class PlanStageConfig:
+    method: str = "full"
+    """Name of the method (a folder under data/episodes/<scene>/): full, wo_views, wo_subtasks, ..."""
+    twin: str = "ground_truth"
+    """Which twin to plan in: 'ground_truth' (data/twin_gt, the reconstruction upper bound) or
+    'reconstruction' (data/twin)."""
+    critic: Any = field(default_factory=_critic_default)
+    """pwtf.vlm.CriticConfig: oracle, random or openai (+ response cache)."""
+    mpc: Any = field(default_factory=_mpc_default)
+    """pwtf.plan.mpc.MpcConfig: step budget, CEM, action execution, workers."""
+
+
 @dataclass
 class PwtfConfig:
     scene: SceneConfig = field(default_factory=SceneConfig)
@@ -111,8 +148,8 @@ class PwtfConfig:
     splat: dict[str, Any] = field(default_factory=dict)
     mesh: dict[str, Any] = field(default_factory=dict)
     segment: dict[str, Any] = field(default_factory=dict)
-    twin: dict[str, Any] = field(default_factory=dict)
-    plan: dict[str, Any] = field(default_factory=dict)
+    twin: TwinStageConfig = field(default_factory=TwinStageConfig)
+    plan: PlanStageConfig = field(default_factory=PlanStageConfig)
     score: dict[str, Any] = field(default_factory=dict)
 
 
@@ -124,6 +161,7 @@ STAGE_KEYS: dict[str, tuple[str, ...]] = {
     "mesh": ("scene.name", "mesh"),
     "segment": ("scene.name", "scene.task", "scene.instruction", "segment"),
     "twin": ("scene.name", "scene.capture", "twin"),
+    "twin_gt": ("scene.name", "twin.gt"),
     "plan": ("scene.name", "scene.task", "scene.instruction", "plan"),
     "score": ("scene.name", "score"),
 }

@@ -18,3 +18,9 @@ poses:
     overlap: 6
     max_num_features: 4096
     max_image_size: 800
+plan:
+  mpc:
+    max_steps: 8
+    cem:
+      samples: 30
+      iterations: 2

@@ -98,3 +98,19 @@ def test_interpolated_key_reaches_the_stage_file(tmp_path, monkeypatch):
     assert a["scan"]["width"] == 320 and b["scan"]["width"] == 400
     assert stage_params(compose("cucumber_basket_s0", "ci", ["resolution.width=400"]), "poses") == \
         stage_params(compose("cucumber_basket_s0", "ci"), "poses")
+
+
+def test_end_to_end_plan_on_ground_truth_twin(project):
+    """The chain through planning on one scene, in the ci profile: twin from ground truth, oracle."""
+    if not (_have_stage("scan") and (REPO / "stages" / "plan.py").is_file()):
+        pytest.skip("plan stage not present")
+    scene = SCENES[1]  # press_spacebar
+    out = _dvc(project, "repro", f"plan@{scene}")
+    assert f"plan@{scene}" in _ran(out) or "didn't change" in out
+    from pwtf import schemas
+
+    episode = schemas.load(project / "data" / "episodes" / scene / "full" / "episode.json", schemas.Episode)
+    assert episode.critic == "oracle" and episode.scene == scene
+    assert 1 <= len(episode.steps) <= 8
+    assert episode.success_in_twin, f"oracle did not press the spacebar in {len(episode.steps)} steps"
+    assert (project / "data" / "episodes" / scene / "full" / "actions.json").is_file()
