@@ -34,7 +34,7 @@ class SegmentConfig:
     """Horizontal field of view of the orbit renders."""
     elevations_deg: list[float] = field(default_factory=lambda: [25.0, 45.0, 65.0])
     """Camera elevations above the table plane; views are spread over these rings."""
-    radius_factor: float = 1.6
+    radius_factor: float = 2.2
     """Orbit radius in units of the radius of the stuff above the table (min ``min_radius``)."""
     min_radius: float = 0.45
     """Lower bound on the orbit radius."""

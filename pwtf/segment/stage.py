@@ -184,22 +184,8 @@ def front_image(renderer: MeshRenderer, renders: list[Render], cameras, cfg: Seg
     return renders[min(1, len(renders) - 1)].rgb
 
 
-def segment(
-    mesh: trimesh.Trimesh,
-    instruction: str,
-    critic,
-    cfg: SegmentConfig | None = None,
-    cameras: schemas.Cameras | None = None,
-    path=None,
-) -> Segmentation:
-    """Find, label and name the task's objects in ``mesh`` (see the module docstring of
-    :mod:`pwtf.segment.proposals` for the steps)."""
-    cfg = cfg or SegmentConfig()
-    try:
-        cfg.validate()
-    except ValueError as exc:
-        raise StageError(STAGE, str(exc), None, "fix the segment config") from exc
-    check_mesh(mesh, path)
+def find_candidates(mesh: trimesh.Trimesh, cfg: SegmentConfig, path=None):
+    """Table plane, object candidates (unnamed), the orbit renders, the renderer and timings."""
     t = {}
     t0 = time.perf_counter()
     plane = fit_plane(
@@ -226,6 +212,26 @@ def segment(
     flabels = proposals.clean_labels(proposals.face_labels(vlabels, info), info, kinds, cfg)
     candidates = proposals.candidates_from_labels(flabels, info, kinds, renders, cfg)
     t["proposals_s"] = time.perf_counter() - t0
+    return plane, candidates, renders, renderer, t
+
+
+def segment(
+    mesh: trimesh.Trimesh,
+    instruction: str,
+    critic,
+    cfg: SegmentConfig | None = None,
+    cameras: schemas.Cameras | None = None,
+    path=None,
+) -> Segmentation:
+    """Find, label and name the task's objects in ``mesh`` (see the module docstring of
+    :mod:`pwtf.segment.proposals` for the steps)."""
+    cfg = cfg or SegmentConfig()
+    try:
+        cfg.validate()
+    except ValueError as exc:
+        raise StageError(STAGE, str(exc), None, "fix the segment config") from exc
+    check_mesh(mesh, path)
+    plane, candidates, renders, renderer, t = find_candidates(mesh, cfg, path)
     t0 = time.perf_counter()
     movable, targets = naming.object_names(
         instruction, critic, front_image(renderer, renders, cameras, cfg), cfg
@@ -321,6 +327,52 @@ def write_segmentation(
         }
         write_json(tmp / "metrics.json", metrics, STAGE)
     return out_dir / "objects.json"
+
+
+def load_segmentation(objects_json, mesh: trimesh.Trimesh | None = None) -> Segmentation:
+    """Read what :func:`write_segmentation` wrote (with the scene mesh it was made from; None
+    reads nothing else and needs the mesh later) back into a :class:`Segmentation` (no renders)."""
+    from pwtf.io import read_json
+
+    objects_json = Path(objects_json)
+    data = read_json(objects_json, STAGE)
+    if not isinstance(data, dict) or data.get("schema") != "pwtf.objects" or data.get("version") != 1:
+        raise StageError(STAGE, "not a pwtf.objects version 1 file", objects_json, "re-run the segment stage")
+    labels_path = objects_json.parent / data["labels"]
+    if not labels_path.is_file():
+        raise StageError(STAGE, "the labels file is missing", labels_path, "re-run the segment stage")
+    labels = np.load(labels_path)
+    face, vertex = labels["face"].astype(np.int64), labels["vertex"].astype(np.int64)
+    if mesh is not None and (len(face) != len(mesh.faces) or len(vertex) != len(mesh.vertices)):
+        raise StageError(
+            STAGE,
+            f"labels are for a mesh with {len(vertex)} vertices / {len(face)} faces, the "
+            f"scene mesh has {len(mesh.vertices)} / {len(mesh.faces)}",
+            labels_path,
+            "re-run the segment stage on the current scene mesh",
+        )
+    pl = data["plane"]
+    plane = Plane(np.asarray(pl["normal"], float), float(pl["offset"]), int(pl.get("inliers", 0)))
+    objects = []
+    for k, o in enumerate(data["objects"]):
+        faces = np.nonzero(face == k + 1)[0]
+        verts = np.nonzero(vertex == k + 1)[0]
+        objects.append(
+            Candidate(
+                int(o["candidate"]),
+                o.get("kind", "geometry"),
+                faces,
+                verts,
+                np.asarray(o["centroid"], float),
+                np.asarray(o["bounds"], float),
+                float(o["area_m2"]),
+                int(o.get("best_view", -1)),
+                o["name"],
+                o["role"],
+            )
+        )
+    naming_ = {o["name"]: o.get("naming", {}) for o in data["objects"]}
+    return Segmentation(mesh, plane, objects, objects, face, vertex, [], naming_, {})
 
 
 def main(

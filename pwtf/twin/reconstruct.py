@@ -558,6 +558,7 @@ def main(
     robot: RobotSpec | None = None,
     scene: str = "",
     ground_truth_world=None,
+    segmentation=None,
 ) -> Path:
     """Segment the scene mesh, build the twin and write ``out_dir`` atomically; return twin.json.
 
@@ -565,6 +566,8 @@ def main(
     ``cameras_json`` (may be None) gives the keyframe for naming and keyframe clicks.
     ``robot``: the scene's robot mount (scene.json); None uses the config's.
     ``ground_truth_world``: a synthetic world.json, read **only** for metrics.json.
+    ``segmentation``: the segment stage's objects.json; None segments the mesh here (with
+    ``cfg.segment``, ``instruction`` and ``critic``).
     """
     cfg = cfg or ReconstructConfig()
     try:
@@ -579,7 +582,12 @@ def main(
         from pwtf.splat.ply import read_ply
 
         gaussians = read_ply(gaussians_ply)
-    seg = segment(mesh, instruction, critic, cfg.segment, cams, path=scene_mesh_ply)
+    if segmentation is not None:
+        from pwtf.segment.stage import load_segmentation
+
+        seg = load_segmentation(segmentation, mesh)
+    else:
+        seg = segment(mesh, instruction, critic, cfg.segment, cams, path=scene_mesh_ply)
     t_seg = time.perf_counter() - t0
     out_dir = Path(out_dir)
     with atomic_path(out_dir, STAGE) as tmp:
@@ -587,7 +595,8 @@ def main(
         twin, built, stats = build_twin(seg, gaussians, tmp, scene or out_dir.name, cfg, robot)
         from PIL import Image
 
-        Image.fromarray(picture(seg, cfg.segment.preview_views)).save(tmp / "segmentation.png")
+        if seg.renders:
+            Image.fromarray(picture(seg, cfg.segment.preview_views)).save(tmp / "segmentation.png")
         schemas.save(tmp / "twin.json", twin, stage=STAGE)
         metrics = {
             "objects": len(built),

@@ -157,3 +157,31 @@ def test_stage_outputs(cucumber_seg, tmp_path):
     bg = trimesh.load(out.parent / "background.ply", process=False)
     assert len(bg.faces) > 0.8 * (len(seg.mesh.faces) - (labels["face"] > 0).sum())
     assert json.loads((out.parent / "metrics.json").read_text())["objects"] == 2
+
+
+def test_keyframe_click_names_the_object(cucumber_seg, cucumber_scene):
+    from pwtf import geometry, schemas
+    from pwtf.segment.render import MeshRenderer
+
+    seg, _, _ = cucumber_seg
+    cams = schemas.load(cucumber_scene["cameras"], schemas.Cameras)
+    target = seg.objects[0].centroid + [0, 0, 0.012]  # on the cucumber's top
+    for i, f in enumerate(cams.frames):  # noqa: B007 - i is the frame used below
+        uv, z = geometry.project(target[None], np.asarray(cams.K), np.asarray(f.c2w))
+        if z[0] > 0 and 0 <= uv[0, 0] < cams.width and 0 <= uv[0, 1] < cams.height:
+            break
+    point = naming.keyframe_point([i, *uv[0]], cams, MeshRenderer(seg.mesh), "cucumber")
+    idx, dist = naming.nearest_candidate(point, seg.candidates, seg.mesh.vertices)
+    assert idx == seg.objects[0].index and dist < 0.005
+    with pytest.raises(StageError, match="does not exist"):
+        naming.keyframe_point([999, 1, 1], cams, MeshRenderer(seg.mesh), "cucumber")
+
+
+def test_segmentation_round_trip(cucumber_seg, tmp_path):
+    seg, cfg, _ = cucumber_seg
+    out = stage.write_segmentation(seg, tmp_path / "segment", cfg)
+    back = stage.load_segmentation(out, seg.mesh)
+    assert [(o.name, o.role) for o in back.objects] == [(o.name, o.role) for o in seg.objects]
+    assert np.array_equal(back.face_labels, seg.face_labels)
+    with pytest.raises(StageError, match="labels are for a mesh"):
+        stage.load_segmentation(out, seg_scene.flat_scene())

@@ -124,3 +124,25 @@ def test_empty_mesh_is_a_clear_error(tmp_path):
     with pytest.raises(StageError, match="empty"):
         R.main(path, None, None, "x", None, tmp_path / "twin", R.ReconstructConfig())
     assert not (tmp_path / "twin").exists()
+
+
+def test_twin_from_a_written_segmentation(tmp_path):
+    """segment stage -> objects.json -> twin stage, on a small mesh: a box on a table."""
+    from pwtf.segment import stage as seg_stage
+
+    mesh_path = tmp_path / "scene.ply"
+    seg_scene.flat_scene(spill=False).export(mesh_path)
+    seg_cfg = SegmentConfig(
+        movable=["box"], points={"box": [0.12, -0.06, 0.06]}, views=24, width=160, height=120
+    )
+    objects_json = seg_stage.main(mesh_path, None, "move the box", None, tmp_path / "segment", seg_cfg)
+    cfg = R.ReconstructConfig(segment=seg_cfg, decomposition="hull")
+    twin_json = R.main(mesh_path, None, None, "", None, tmp_path / "twin", cfg, segmentation=objects_json)
+    twin = schemas.load(twin_json, schemas.Twin)
+    assert [o.name for o in twin.objects] == ["box"] and twin.objects[0].gaussians == ""
+    assert twin.objects[0].mass == pytest.approx(0.06**3 * cfg.density, rel=0.15)
+    tw = load(twin_json)
+    try:
+        assert tw.settle_stats["displacement_mm"]["box"] < 2.0
+    finally:
+        tw.close()
