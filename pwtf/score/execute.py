@@ -94,6 +94,8 @@ class ScoreConfig:
     """Control rows between video frames (8 at 240 Hz = 30 frames/s)."""
     video_size: int = 160
     """Video frame size, pixels."""
+    video_show_arm: bool = True
+    """Draw the whole arm in the video (about 3x slower per frame than the gripper alone)."""
     video_view: str = ""
     """Twin view the video is filmed from ('' = the first step's view, else 'front')."""
     preview_size: int = 256
@@ -618,7 +620,7 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
             result.reason = limits
         run_steps = [] if limits else [s.index for s in ep.steps]
         if cfg.video and views and not limits:
-            result.frames.append(render_rgb_seg(lw, views[video_view], cfg.video_size, cfg.show_arm)[0])
+            result.frames.append(render_rgb_seg(lw, views[video_view], cfg.video_size, cfg.video_show_arm)[0])
         for k in run_steps:
             rows = np.flatnonzero(inp.plan_step == k)
             t1 = time.perf_counter()
@@ -631,7 +633,7 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
                     t_sim += time.perf_counter() - t1
                     t2 = time.perf_counter()
                     result.frames.append(
-                        render_rgb_seg(lw, views[video_view], cfg.video_size, cfg.show_arm)[0]
+                        render_rgb_seg(lw, views[video_view], cfg.video_size, cfg.video_show_arm)[0]
                     )
                     t_render += time.perf_counter() - t2
                     t1 = time.perf_counter()
@@ -680,7 +682,7 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
             result.twin_final_progress = rec.twin_progress
         result.grasps = gt_replay.grasps
         if cfg.video and views and result.frames and result.rows_executed % max(cfg.video_every, 1):
-            result.frames.append(render_rgb_seg(lw, views[video_view], cfg.video_size, cfg.show_arm)[0])
+            result.frames.append(render_rgb_seg(lw, views[video_view], cfg.video_size, cfg.video_show_arm)[0])
         final = result.steps[-1] if result.steps else None
         if cfg.success_when == "final":
             gt_ok = bool(final and final.success)

@@ -19,25 +19,40 @@ from pwtf.schemas import View
 from pwtf.sim.render import hide_arm, scaled_K
 
 
+def _arm_alpha(lw, alpha: float) -> None:
+    """Show (1) or hide (0) the arm links that :func:`pwtf.sim.render.hide_arm` hides (the Panda's
+    links are plain white)."""
+    for link in range(-1, 8):
+        p.changeVisualShape(lw.robot.body, link, rgbaColor=[1, 1, 1, alpha], physicsClientId=lw.client)
+
+
 def render_rgb_seg(lw, view: View, size: int = 128, show_arm: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """(uint8 RGB (size, size, 3), int32 body-id mask (size, size), -1 = background) of a loaded world.
 
     ``lw`` is anything with ``client`` and ``robot`` (a LoadedWorld or a TwinWorld). Without
-    ``show_arm`` only the gripper is drawn, as the planner's futures are (this hides the arm of
-    that client for good, see :func:`pwtf.sim.render.hide_arm`).
+    ``show_arm`` only the gripper is drawn, as the planner's futures are; the arm stays hidden in
+    that client between renders (:func:`pwtf.sim.render.hide_arm`), ``show_arm`` shows it for
+    this render only.
     """
-    if not show_arm and getattr(lw, "robot", None) is not None:
+    robot = getattr(lw, "robot", None)
+    if robot is not None:
         hide_arm(lw)
-    K = scaled_K(view, size, size)
-    _, _, rgba, _, seg = p.getCameraImage(
-        size,
-        size,
-        viewMatrix=pybullet_view_matrix(np.array(view.c2w)),
-        projectionMatrix=pybullet_projection_matrix(K, size, size, near=0.02, far=5.0),
-        renderer=p.ER_TINY_RENDERER,
-        shadow=0,
-        physicsClientId=lw.client,
-    )
+        if show_arm:
+            _arm_alpha(lw, 1.0)
+    try:
+        K = scaled_K(view, size, size)
+        _, _, rgba, _, seg = p.getCameraImage(
+            size,
+            size,
+            viewMatrix=pybullet_view_matrix(np.array(view.c2w)),
+            projectionMatrix=pybullet_projection_matrix(K, size, size, near=0.02, far=5.0),
+            renderer=p.ER_TINY_RENDERER,
+            shadow=0,
+            physicsClientId=lw.client,
+        )
+    finally:
+        if robot is not None and show_arm:
+            _arm_alpha(lw, 0.0)
     rgb = np.asarray(rgba, np.uint8).reshape(size, size, 4)[..., :3].copy()
     mask = np.asarray(seg, np.int64).reshape(size, size)
     # Without the link-index flag the mask holds body ids; keep the low bits to be safe.

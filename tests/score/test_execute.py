@@ -148,3 +148,58 @@ def test_objects_off_the_table_are_irreversible(spacebar_twin):
 def test_config_rejects_unknown_keys():
     with pytest.raises(StageError, match="unknown score config keys"):
         ScoreConfig.from_dict({"grasp_forse": 3})
+
+
+def test_twin_success_can_fail_in_the_world(spacebar_twin, episodes, tmp_path):
+    """The keyboard 3 cm off where the twin has it (a pose error within the scene-match tolerance):
+    pressed in the twin, not in the 'real' world."""
+    src = spacebar_twin[0].parent
+    world_dir = tmp_path / "world"
+    shutil.copytree(src, world_dir)
+    data = json.loads((world_dir / "world.json").read_text())
+    kb = next(o for o in data["objects"] if o["name"] == "keyboard")
+    kb["pose"]["position"][1] += 0.03
+    (world_dir / "world.json").write_text(json.dumps(data))
+    r = execute_in_world(world_dir / "world.json", episodes["good"], ScoreConfig(fidelity=False, video=False))
+    assert r.twin_success and not r.success
+    assert r.reason.startswith("criterion_not_met") and "it held in the twin" in r.reason
+
+
+def test_closing_fingers_stop_at_the_force_threshold(tmp_path_factory):
+    """The real gripper's grasp: close until the force threshold, then hold and lift."""
+    import numpy as np
+    import pybullet as p
+
+    from pwtf.score.execute import Replayer
+    from pwtf.sim.robot import ARM, FINGER_OPEN, down_quat
+    from pwtf.synth import world as W
+    from pwtf.tasks.state import capture
+    from pwtf.twin.fixtures import cached_gt_twin
+
+    world_json, _ = cached_gt_twin("cucumber_basket", 0, tmp_path_factory)
+    cid = W.new_client()
+    try:
+        lw = W.build_world(world_json, cid, robot=True)
+        W.settle(lw)
+        c = capture(lw).objects["cucumber"]
+        yaw = p.getEulerFromQuaternion(c.quaternion)[2]
+        quat = down_quat(yaw)
+        z = max(c.position[2], 0.018)
+        q = lw.robot.ik((c.position[0], c.position[1], z), quat)
+        for j in ARM:  # test setup only: put the open gripper around the cucumber
+            p.resetJointState(lw.robot.body, j, q[j], physicsClientId=cid)
+        cfg = ScoreConfig(grasp_force=15.0)
+        rep = Replayer(lw, cfg, force_stop=True)
+        for _ in range(20):
+            rep.step(np.r_[q, FINGER_OPEN, FINGER_OPEN], 0)
+        for _ in range(120):
+            rep.step(np.r_[q, 0.0, 0.0], 1)
+        assert len(rep.grasps) == 1 and rep.grasps[0]["force"] >= 15.0
+        assert 0.02 < rep.grasps[0]["width"] < 0.05  # stopped on the cucumber, not closed
+        q_up = lw.robot.ik((c.position[0], c.position[1], z + 0.1), quat, q_start=q)
+        for s in np.linspace(0, 1, 240):
+            rep.step(np.r_[q + (q_up - q) * s, 0.0, 0.0], 2)
+        assert capture(lw).objects["cucumber"].position[2] > c.position[2] + 0.06
+        assert lw.robot.grasped() == lw.bodies["cucumber"]
+    finally:
+        p.disconnect(cid)
