@@ -42,6 +42,8 @@ class CucumberBasket(Task):
             "container": "basket",
             **dims,
             "start_distance": start,
+            "start_distance_xy": float(np.hypot(c[0] - b[0], c[1] - b[1])),
+            "start_height": float(c[2]),
         }
         hx, hy = dims["inner_half_extents"]
         region = Region(
@@ -64,11 +66,30 @@ class CucumberBasket(Task):
         return bool(inside and not state.touching(goal["object"], "robot"))
 
     def progress(self, state: SceneState, goal: dict) -> float:
+        """Dense: reach the cucumber, hold it up, carry it over the basket, lower it in.
+
+        Weights: 0.15 reach (gripper within 30 cm), 0.15 lifted while touched by the robot,
+        0.5 carried (horizontal distance to the basket centre), 0.15 lowered into the basket;
+        1.0 only on success (released inside).
+        """
         if self.success(state, goal):
             return 1.0
         obj, box = state.objects[goal["object"]], state.objects[goal["container"]]
-        d = float(np.linalg.norm(np.asarray(obj.position) - self._target(box.position, goal["floor_z"])))
-        return float(np.clip(0.95 * (1.0 - d / max(goal["start_distance"], 1e-6)), 0.0, 0.95))
+        c, b = np.asarray(obj.position), np.asarray(box.position)
+        d0 = max(goal.get("start_distance_xy", goal["start_distance"]), 1e-6)
+        carried = float(np.clip(1.0 - np.hypot(*(c[:2] - b[:2])) / d0, 0.0, 1.0))
+        held = state.touching(goal["object"], "robot")
+        lifted = float(held and c[2] > goal.get("start_height", 0.0) + 0.01)
+        reach = 0.0
+        if state.robot is not None:
+            reach = float(
+                np.clip(1.0 - np.linalg.norm(np.asarray(state.robot.ee_position) - c) / 0.3, 0.0, 1.0)
+            )
+        local = _in_frame(c, b, box.quaternion)
+        hx, hy = goal["inner_half_extents"]
+        lowered = float(abs(local[0]) < hx and abs(local[1]) < hy and local[2] < goal["rim_z"])
+        score = 0.15 * max(reach, lifted) + 0.15 * lifted + 0.5 * carried + 0.15 * lowered
+        return float(np.clip(score, 0.0, 0.95))
 
     def scripted_solution(self, world: World, state: SceneState | None = None) -> list:
         from pwtf.sim.robot import Waypoint, down_quat

@@ -223,3 +223,13 @@ def test_down_quat_closes_fingers_across_yaw():
         R = np.array(p.getMatrixFromQuaternion(down_quat(yaw))).reshape(3, 3)
         assert R[:, 2] @ [0, 0, -1] == pytest.approx(1.0, abs=1e-6)  # approach straight down
         assert abs(R[:, 1] @ [math.cos(yaw), math.sin(yaw), 0]) < 1e-6  # finger axis across yaw
+
+
+def test_same_seed_same_world(worlds, tmp_path):
+    """Outputs are a function of the config: DVC's cache stays honest."""
+    root, _ = worlds["press_spacebar", 3]
+    generate_world(SceneConfig(task="press_spacebar", seed=3, distractors=1), tmp_path / "again")
+    assert (tmp_path / "again" / "world.json").read_text() == (root / "world.json").read_text()
+    for f in (root / "objects").rglob("*"):
+        if f.is_file():
+            assert (tmp_path / "again" / f.relative_to(root)).read_bytes() == f.read_bytes(), f
