@@ -20,6 +20,9 @@ class SegmentConfig:
     pixels: dict[str, list[float]] = field(default_factory=dict)
     """name -> [keyframe index, u, v]: a click in a keyframe of cameras.json; the ray through it
     hits the mesh at the point used as in ``points``."""
+    allow_no_objects: bool = True
+    """When nothing is named (the paper's "press spacebar": only the robot moves) the whole mesh
+    stays background; False makes that an error."""
     point_max_distance: float = 0.05
     """A named point farther than this from every candidate means the object was not found."""
 

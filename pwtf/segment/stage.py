@@ -16,6 +16,7 @@ inputs, runs it and writes ``out_dir`` atomically:
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -237,12 +238,14 @@ def segment(
         instruction, critic, front_image(renderer, renders, cameras, cfg), cfg
     )
     if not movable and not targets:
-        raise StageError(
-            STAGE,
-            "no objects to segment: the critic named none",
-            path,
-            "set segment.movable, or check the critic's answer to list_movable_objects",
-        )
+        if not cfg.allow_no_objects:
+            raise StageError(
+                STAGE,
+                "no objects to segment: the critic named none",
+                path,
+                "set segment.movable, or check the critic's answer to list_movable_objects",
+            )
+        warnings.warn("segment: no objects named; the whole mesh stays background", stacklevel=2)
     points = {k: np.asarray(v, float) for k, v in cfg.points.items()}
     for name, px in cfg.pixels.items():
         points[name] = naming.keyframe_point(px, cameras, renderer, name, path)
@@ -376,11 +379,24 @@ def load_segmentation(objects_json, mesh: trimesh.Trimesh | None = None) -> Segm
 
 
 def main(
-    scene_mesh_ply, cameras_json, instruction: str, critic, out_dir, cfg: SegmentConfig | None = None
+    scene_mesh_ply,
+    cameras_json,
+    instruction: str,
+    critic,
+    out_dir,
+    cfg: SegmentConfig | None = None,
+    ground_truth_world=None,
 ) -> Path:
-    """Segment ``scene_mesh_ply`` for ``instruction``; write ``out_dir`` (see module docstring)."""
+    """Segment ``scene_mesh_ply`` for ``instruction``; write ``out_dir`` (see module docstring).
+
+    ``ground_truth_world``: a synthetic world.json, read **only** for metrics.json."""
     cfg = cfg or SegmentConfig()
     mesh = load_mesh(scene_mesh_ply)
     cams = schemas.load(cameras_json, schemas.Cameras, stage=STAGE) if cameras_json else None
     seg = segment(mesh, instruction, critic, cfg, cams, path=scene_mesh_ply)
-    return write_segmentation(seg, out_dir, cfg)
+    extra = None
+    if ground_truth_world is not None:
+        from pwtf.segment.metrics import segment_metrics
+
+        extra = {"ground_truth": segment_metrics(seg, ground_truth_world)}
+    return write_segmentation(seg, out_dir, cfg, extra)

@@ -43,6 +43,7 @@ from pwtf import schemas
 from pwtf.io import StageError, atomic_path, write_json
 from pwtf.schemas import Pose, RobotSpec, Twin, TwinObject
 from pwtf.segment import SegmentConfig, segment
+from pwtf.segment.metrics import true_surface
 from pwtf.segment.plane import Plane
 from pwtf.segment.stage import STAGE as SEG_STAGE
 from pwtf.segment.stage import Segmentation, load_mesh, picture
@@ -543,7 +544,20 @@ def build_twin(
     )
     from pwtf.twin.load import twin_as_world
 
-    twin.views = standard_views(twin_as_world(twin), cfg.views) if objects else []
+    world = twin_as_world(twin)
+    if not objects:  # views around whatever stands on the table
+        world.objects += [
+            schemas.WorldObject(
+                f"candidate_{c.index}",
+                "candidate",
+                "static",
+                "",
+                Pose(c.centroid.tolist()),
+                schemas.Physics(0.0),
+            )
+            for c in seg.candidates
+        ]
+    twin.views = standard_views(world, cfg.views)
     return twin, built, stats
 
 
@@ -615,21 +629,6 @@ def main(
 
 
 # ----------------------------------------------------------------------------- metrics (ground truth)
-
-
-def true_surface(world_json, name: str) -> trimesh.Trimesh | None:
-    """GROUND TRUTH (metrics only): an object's watertight surface in the table frame."""
-    import pybullet as p
-
-    world = schemas.load(world_json, schemas.World)
-    o = next((o for o in world.objects if o.name == name), None)
-    if o is None or not o.mesh:
-        return None
-    mesh = trimesh.load(Path(world_json).parent / o.mesh, force="mesh")
-    T = np.eye(4)
-    T[:3, :3] = np.array(p.getMatrixFromQuaternion(o.pose.quaternion)).reshape(3, 3)
-    T[:3, 3] = o.pose.position
-    return mesh.apply_transform(T)
 
 
 def _occupancy(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:

@@ -98,13 +98,9 @@ def make_scene(root: Path, task: str = "cucumber_basket", seed: int = 0, views: 
 
 def true_surface(world_json: Path, name: str) -> trimesh.Trimesh:
     """The object's watertight surface in the table frame (ground truth, for metrics only)."""
-    world = schemas.load(world_json, schemas.World)
-    o = next(o for o in world.objects if o.name == name)
-    mesh = trimesh.load(Path(world_json).parent / o.mesh, force="mesh")
-    T = np.eye(4)
-    T[:3, :3] = np.array(p.getMatrixFromQuaternion(o.pose.quaternion)).reshape(3, 3)
-    T[:3, 3] = o.pose.position
-    return mesh.apply_transform(T)
+    from pwtf.segment.metrics import true_surface as _true
+
+    return _true(world_json, name)
 
 
 def flat_scene(spill: bool = True, box: bool = True) -> trimesh.Trimesh:

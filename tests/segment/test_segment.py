@@ -10,8 +10,8 @@ import trimesh
 from PIL import Image
 
 from pwtf.io import StageError
-from pwtf.mesh.metrics import surface_metrics
 from pwtf.segment import SegmentConfig, naming, segment, stage
+from pwtf.segment.metrics import segment_metrics
 from pwtf.segment.plane import fit_plane
 from pwtf.vlm.protocol import CandidatePick, ObjectList
 
@@ -115,13 +115,12 @@ def cucumber_seg(cucumber_scene):
 def test_cucumber_and_basket_segmented(cucumber_seg, cucumber_scene):
     seg, cfg, seconds = cucumber_seg
     assert [(c.name, c.role) for c in seg.objects] == [("cucumber", "movable"), ("basket", "target")]
-    for k, c in enumerate(seg.objects):
-        gt = seg_scene.true_surface(cucumber_scene["world_json"], c.name)
-        m = surface_metrics(seg.object_mesh(k), gt, (gt.bounds[0] - 0.03, gt.bounds[1] + 0.03), count=20_000)
-        print(f"\n{c.name}: segmented surface {m} ({seconds:.1f} s, {seg.timings})")
-        # Seen ~1.0 precision; recall 0.90 (cucumber) / 0.74 (basket): the table side is never seen.
+    metrics = segment_metrics(seg, cucumber_scene["world_json"])
+    print(f"\nsegmented surfaces ({seconds:.1f} s, {seg.timings}): {metrics}")
+    for name, m in metrics.items():
+        # Seen ~1.0 precision; recall 0.90 (cucumber) / 0.73 (basket): the table side is never seen.
         assert m["precision"] > 0.97
-        assert m["fscore"] > (0.85 if c.name == "cucumber" else 0.75)
+        assert m["fscore"] > (0.85 if name == "cucumber" else 0.75)
 
 
 def test_critic_names_the_crops(cucumber_seg):

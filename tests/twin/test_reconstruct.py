@@ -146,3 +146,27 @@ def test_twin_from_a_written_segmentation(tmp_path):
         assert tw.settle_stats["displacement_mm"]["box"] < 2.0
     finally:
         tw.close()
+
+
+def test_nothing_named_gives_a_twin_without_objects(tmp_path):
+    """'Press the spacebar': only the robot moves, so everything is background."""
+    mesh_path = tmp_path / "scene.ply"
+    seg_scene.flat_scene(spill=False).export(mesh_path)
+
+    class NothingMoves:
+        critic_name = "stub"
+
+        def list_movable_objects(self, instruction, image):
+            from pwtf.vlm.protocol import ObjectList
+
+            return ObjectList([], [])
+
+    cfg = R.ReconstructConfig(segment=SegmentConfig(views=12, width=96, height=72))
+    with pytest.warns(UserWarning, match="no objects"):
+        twin_json = R.main(
+            mesh_path, None, None, "press the spacebar", NothingMoves(), tmp_path / "twin", cfg
+        )
+    twin = schemas.load(twin_json, schemas.Twin)
+    assert twin.objects == [] and len(twin.views) == 4
+    tw = load(twin_json)
+    tw.close()
