@@ -52,10 +52,17 @@ class ScoreConfig:
 
     scene: str = ""
     """Expected scene name; when set, the episode's and the twin's scene must equal it."""
+    twin: str = "ground_truth"
+    """Which twin the episode was planned in, as plan.twin: 'ground_truth' (data/twin_gt/<scene>) or
+    'reconstruction' (data/twin/<scene>); used when neither twin_json nor episode_dir/twin.json is."""
     twin_json: str = ""
-    """twin.json the episode was planned in ('' = episode_dir/twin.json, else <data>/twin/<scene>/twin.json)."""
+    """Explicit twin.json the episode was planned in ('' = see ``twin``)."""
     data_root: str = ""
-    """The pipeline's data/ folder for the report's inputs ('' = two levels above episode_dir)."""
+    """The pipeline's data/ folder (twins, stage metrics for the report); '' = found from the episode
+    folder's place (data/episodes/<scene>/<method>/)."""
+    method: str = ""
+    """Method name recorded in metrics.json ('' = the episode folder's name under
+    data/episodes/<scene>/, else episode.json's method)."""
     position_gain: float = 0.3
     """Arm position-control gain (the planner's :attr:`pwtf.sim.actions.ActionConfig.position_gain`)."""
     grasp_force: float = 20.0
@@ -237,13 +244,32 @@ class Inputs:
     """Twin object name -> ground-truth name."""
 
 
+def data_layout(episode_dir) -> tuple[Path | None, str, str]:
+    """(data root, scene, method) from the pipeline's episode folders: data/episodes/<scene>/<method>/
+    or data/plan/<scene>/; (None, '', '') for any other folder."""
+    ep = Path(episode_dir).resolve()
+    if ep.parent.parent.name == "episodes":
+        return ep.parent.parent.parent, ep.parent.name, ep.name
+    if ep.parent.name in ("plan", "episodes"):
+        return ep.parent.parent, ep.name, ""
+    return None, "", ""
+
+
+TWIN_FOLDERS = {"ground_truth": "twin_gt", "reconstruction": "twin"}
+
+
 def _twin_path(episode_dir: Path, scene: str, cfg: ScoreConfig) -> Path:
     if cfg.twin_json:
         return Path(cfg.twin_json)
     local = episode_dir / "twin.json"
     if local.is_file():
         return local
-    return episode_dir.parent.parent / "twin" / scene / "twin.json"
+    if cfg.twin not in TWIN_FOLDERS:
+        raise StageError(STAGE, f"score.twin must be one of {sorted(TWIN_FOLDERS)}, got {cfg.twin!r}")
+    root = Path(cfg.data_root) if cfg.data_root else data_layout(episode_dir)[0]
+    if root is None:
+        return local
+    return root / TWIN_FOLDERS[cfg.twin] / scene / "twin.json"
 
 
 def load_inputs(world_json, episode_dir, cfg: ScoreConfig) -> Inputs:
@@ -581,7 +607,7 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
         result = ScoreResult(
             scene=ep.scene or inp.twin.scene,
             task=world.task,
-            method=ep.method,
+            method=cfg.method or data_layout(inp.episode_dir)[2] or ep.method,
             critic=ep.critic,
             seed=ep.seed,
             instruction=ep.instruction,

@@ -353,7 +353,7 @@ def index_html(
             "<h2>Trials</h2><table><tr><th>scene</th><th>method</th><th>success</th><th>reason</th></tr>"
         )
         for t in trials:
-            link = (reports or {}).get(t.scene)
+            link = getattr(t, "report", "") or (reports or {}).get(t.scene)
             name = f'<a href="{_e(link)}">{_e(t.scene)}</a>' if link else _e(t.scene)
             out.append(
                 f'<tr><td>{name}</td><td>{_e(t.method)}</td><td class="{"ok" if t.success else "fail"}">'

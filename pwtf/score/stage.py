@@ -2,22 +2,19 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from pathlib import Path
 
 from pwtf import schemas
 from pwtf.io import atomic_path, dumps
 from pwtf.score import media
-from pwtf.score.execute import STAGE, ScoreConfig, ScoreResult, execute_in_world
+from pwtf.score.execute import STAGE, ScoreConfig, ScoreResult, data_layout, execute_in_world
 from pwtf.score.report import ReportConfig, scene_report
 
 
 def _data_root(episode_dir: Path, cfg: ScoreConfig) -> Path | None:
-    if cfg.data_root:
-        return Path(cfg.data_root)
-    # data/plan/<scene> -> data
-    ep = Path(episode_dir).resolve()
-    return ep.parent.parent if ep.parent.name == "plan" else None
+    return Path(cfg.data_root) if cfg.data_root else data_layout(episode_dir)[0]
 
 
 def main(
@@ -26,17 +23,26 @@ def main(
     out_dir,
     cfg: ScoreConfig | Mapping | None = None,
     report_cfg: ReportConfig | None = None,
+    scene: str = "",
 ) -> dict:
     """Score the episode in ``episode_dir`` in the ground truth ``world_json``.
 
-    Writes ``out_dir`` as a whole, atomically: ``metrics.json`` (checked against
+    ``cfg`` is a :class:`ScoreConfig` or the stage's mapping (its ``report`` key, if any, a
+    :class:`ReportConfig`). Writes ``out_dir`` as a whole, atomically: ``metrics.json`` (checked against
     ``schemas.check_metrics('score', ...)``), ``report.html`` (self-contained) and, when frames were
-    recorded, ``execution.mp4`` (or ``execution.gif``). Returns the metrics. Input problems raise
+    recorded, ``execution.mp4`` (or ``execution.gif``). Returns the metrics. ``scene`` (the stage's
+    scene name) overrides ``cfg.scene``: the episode and the twin must be of that scene. Input problems raise
     :class:`pwtf.io.StageError`; a failed trial is a metrics.json with ``success: false`` and its
     ``reason``.
     """
     if cfg is None or isinstance(cfg, Mapping):
-        cfg = ScoreConfig.from_dict(cfg or {})
+        data = dict(cfg or {})
+        rep = data.pop("report", None)
+        if rep is not None and report_cfg is None:
+            report_cfg = ReportConfig(**dict(rep))
+        cfg = ScoreConfig.from_dict(data)
+    if scene:
+        cfg = dataclasses.replace(cfg, scene=scene)
     report_cfg = report_cfg or ReportConfig()
     result: ScoreResult = execute_in_world(world_json, episode_dir, cfg)
     metrics = result.metrics()

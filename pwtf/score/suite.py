@@ -6,7 +6,8 @@ unreadable (pass it in ``expected``) -- trials are never dropped. Per task and m
 gives successes / trials with a 95% Wilson score interval.
 
 Outputs (:func:`write_results`, default ``data/results/``, small files kept in git):
-``success_table.json``, ``success_table.md`` and ``success_by_task.png``.
+``success_table.json``, ``success_table.md``, ``success_by_task.png`` and ``index.html`` (the
+table with links to each trial's report.html).
 
     python -m pwtf.score.suite data/score/*/metrics.json --out data/results
 """
@@ -50,6 +51,8 @@ class Trial:
     reason: str = ""
     twin_success: bool | None = None
     path: str = ""
+    report: str = ""
+    """Link to the trial's report.html (relative to the results folder), when there is one."""
 
 
 @dataclass
@@ -213,7 +216,7 @@ def bar_plot_png(rows: list[Row], path) -> Path:
 
 
 def write_results(trials: list[Trial], out_dir="data/results") -> dict[str, Path]:
-    """success_table.json, success_table.md and success_by_task.png in ``out_dir``."""
+    """success_table.json, success_table.md, success_by_task.png and index.html in ``out_dir``."""
     out_dir = Path(out_dir)
     rows = success_table(trials)
     data = {
@@ -230,7 +233,22 @@ def write_results(trials: list[Trial], out_dir="data/results") -> dict[str, Path
     }
     if trials:
         out["png"] = bar_plot_png(rows, out_dir / "success_by_task.png")
+    out["html"] = write_index_page(trials, out_dir, out.get("png"))
     return out
+
+
+def write_index_page(trials: list[Trial], out_dir, plot_png=None) -> Path:
+    """``out_dir``/index.html: the table, the plot and links to the trials' report.html files."""
+    import os
+
+    from pwtf.score.report import write_index
+
+    out_dir = Path(out_dir)
+    for t in trials:
+        rep = Path(t.path).parent / "report.html" if t.path else None
+        if rep is not None and rep.is_file():
+            t.report = os.path.relpath(rep.resolve(), out_dir.resolve())
+    return write_index(trials, out_dir / "index.html", None, plot_png)
 
 
 def main(argv=None) -> int:

@@ -203,3 +203,25 @@ def test_closing_fingers_stop_at_the_force_threshold(tmp_path_factory):
         assert lw.robot.grasped() == lw.bodies["cucumber"]
     finally:
         p.disconnect(cid)
+
+
+def test_pipeline_layout_finds_twin_method_and_stage_metrics(spacebar_twin, episodes, tmp_path):
+    """data/episodes/<scene>/<method>/ + data/twin_gt/<scene>/: the twin, the method and the other
+    stages' metrics are found from the folders."""
+    scene = "press_spacebar_0"
+    data = tmp_path / "data"
+    ep = data / "episodes" / scene / "full"
+    shutil.copytree(episodes["good"], ep)
+    (ep / "twin.json").unlink()
+    shutil.copytree(spacebar_twin[1].parent, data / "twin_gt" / scene)
+    (data / "poses" / scene).mkdir(parents=True)
+    (data / "poses" / scene / "metrics.json").write_text(json.dumps({"registered": 29, "total": 30}))
+    out = data / "score" / scene / "full"
+    m = main(spacebar_twin[0], ep, out, {"video": False, "report": {"max_bytes": 5_000_000}}, scene=scene)
+    assert m["method"] == "full" and m["success"] is True
+    html = (out / "report.html").read_text()
+    assert "<th>registered</th><td>29</td>" in html and "no splat metrics.json" in html
+    with pytest.raises(StageError, match="score.twin must be one of"):
+        execute_in_world(spacebar_twin[0], ep, ScoreConfig(twin="gt", **FAST))
+    with pytest.raises(StageError, match="twin the episode was planned in is missing"):
+        execute_in_world(spacebar_twin[0], ep, ScoreConfig(twin="reconstruction", **FAST))

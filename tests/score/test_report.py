@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from types import SimpleNamespace
 
 import numpy as np
@@ -11,7 +12,7 @@ from PIL import Image
 from score_browser import chromium, probe_report
 
 from pwtf.score.report import ReportConfig, scene_report, write_index
-from pwtf.score.suite import collect
+from pwtf.score.suite import collect, write_results
 
 NO_CHROMIUM = "headless Chromium not found: install it with `apt-get install -y chromium`"
 
@@ -134,13 +135,14 @@ def test_index_page_opens_in_chromium(browser, tmp_path, good_out):
         )
     )
     trials = collect([out / "metrics.json", tmp_path / "failed" / "metrics.json"])
-    from pwtf.score.suite import write_results
-
     res = write_results(trials, tmp_path / "results")
-    page = write_index(
-        trials, tmp_path / "index.html", {"press_spacebar_0": str(out / "report.html")}, res["png"]
-    )
+    page = res["html"]
     text = page.read_text()
     assert 'data-successes="1" data-trials="2"' in text
+    # The good trial's report is linked relative to the results folder; the failed one has none.
+    assert f'href="{os.path.relpath(out / "report.html", tmp_path / "results")}"' in text
     probe = probe_report(page)
     assert probe["errors"] == [] and probe["broken"] == [] and probe["images"] == 1, probe
+    # write_index with an explicit scene -> link map works too.
+    other = write_index(trials, tmp_path / "index2.html", {"press_spacebar_s1": "x.html"}, res["png"])
+    assert 'href="x.html"' in other.read_text()
