@@ -204,7 +204,8 @@ def plot_cameras(
     K = np.asarray(cams.K)
     C = np.array([np.asarray(f.c2w)[:3, 3] for f in cams.frames])
     span = float(np.ptp(C, axis=0).max()) if len(C) > 1 else 1.0
-    depth = 0.12 * max(span, 1e-6)
+    step = float(np.median(np.linalg.norm(np.diff(C, axis=0), axis=1))) if len(C) > 1 else span
+    depth = min(0.08 * max(span, 1e-6), 1.5 * max(step, 1e-6))  # frusta about one camera step deep
     corners_px = np.array(
         [[0, 0], [cams.width - 1, 0], [cams.width - 1, cams.height - 1], [0, cams.height - 1]], float
     )
