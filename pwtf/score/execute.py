@@ -647,65 +647,71 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
         run_steps = [] if limits else [s.index for s in ep.steps]
         if cfg.video and views and not limits:
             result.frames.append(render_rgb_seg(lw, views[video_view], cfg.video_size, cfg.video_show_arm)[0])
-        for k in run_steps:
-            rows = np.flatnonzero(inp.plan_step == k)
-            t1 = time.perf_counter()
-            for r in rows:
-                gt_replay.step(inp.targets[r], k)
-                if twin_replay is not None:
-                    twin_replay.step(inp.targets[r], k)
-                result.rows_executed += 1
-                if cfg.video and views and result.rows_executed % max(cfg.video_every, 1) == 0:
-                    t_sim += time.perf_counter() - t1
+        error = ""
+        try:
+            for k in run_steps:
+                rows = np.flatnonzero(inp.plan_step == k)
+                t1 = time.perf_counter()
+                for r in rows:
+                    gt_replay.step(inp.targets[r], k)
+                    if twin_replay is not None:
+                        twin_replay.step(inp.targets[r], k)
+                    result.rows_executed += 1
+                    if cfg.video and views and result.rows_executed % max(cfg.video_every, 1) == 0:
+                        t_sim += time.perf_counter() - t1
+                        t2 = time.perf_counter()
+                        result.frames.append(
+                            render_rgb_seg(lw, views[video_view], cfg.video_size, cfg.video_show_arm)[0]
+                        )
+                        t_render += time.perf_counter() - t2
+                        t1 = time.perf_counter()
+                last = k == run_steps[-1]
+                if last and cfg.settle_steps > 0 and len(rows):
+                    gt_replay.hold(inp.targets[rows[-1]], k, cfg.settle_steps)
+                if source == "states":
+                    p.restoreState(fileName=str(state_files[run_steps.index(k)]), physicsClientId=tw.client)
+                    p.performCollisionDetection(physicsClientId=tw.client)
+                t_sim += time.perf_counter() - t1
+                gt_state = capture(lw)
+                twin_state = rename_state(capture(tw.lw), inp.names)
+                plan_step = steps_by_index[k]
+                rec = StepRecord(
+                    step=k,
+                    subtask=plan_step.subtask,
+                    view=plan_step.view,
+                    rows=int(len(rows)),
+                    success=bool(task.success(gt_state, goal)),
+                    progress=float(task.progress(gt_state, goal)),
+                    twin_success=bool(task.success(twin_state, goal)),
+                    twin_progress=float(task.progress(twin_state, goal)),
+                    episode_success_in_twin=plan_step.success_in_twin,
+                    irreversible=irreversible_results(gt_state, world, cfg.fall_margin_m),
+                )
+                for msg in rec.irreversible:
+                    if msg not in result.irreversible:
+                        result.irreversible.append(msg)
+                if rec.success and result.success_step is None:
+                    result.success_step = k
+                if cfg.fidelity and plan_step.view in views:
                     t2 = time.perf_counter()
-                    result.frames.append(
-                        render_rgb_seg(lw, views[video_view], cfg.video_size, cfg.video_show_arm)[0]
-                    )
+                    view = views[plan_step.view]
+                    img_w, seg_w = render_rgb_seg(lw, view, cfg.fidelity_size, cfg.show_arm)
+                    img_t, seg_t = render_rgb_seg(tw, view, cfg.fidelity_size, cfg.show_arm)
+                    moved = moved_objects(gt_start, gt_state, cfg.moved_tolerance_m)
+                    moved |= moved_objects(twin_start, twin_state, cfg.moved_tolerance_m)
+                    objs = sorted((moved | set(_goal_objects(world))) & set(gt_ids) & set(twin_ids))
+                    rec.psnr = psnr(img_t, img_w)
+                    rec.iou = object_ious(seg_t, twin_ids, seg_w, gt_ids, objs)
+                    rec.iou_mean = mean_or_none(rec.iou.values())
+                    result.images.append({"step": k, "twin": img_t, "world": img_w})
                     t_render += time.perf_counter() - t2
-                    t1 = time.perf_counter()
-            last = k == run_steps[-1]
-            if last and cfg.settle_steps > 0 and len(rows):
-                gt_replay.hold(inp.targets[rows[-1]], k, cfg.settle_steps)
-            if source == "states":
-                p.restoreState(fileName=str(state_files[run_steps.index(k)]), physicsClientId=tw.client)
-                p.performCollisionDetection(physicsClientId=tw.client)
-            t_sim += time.perf_counter() - t1
-            gt_state = capture(lw)
-            twin_state = rename_state(capture(tw.lw), inp.names)
-            plan_step = steps_by_index[k]
-            rec = StepRecord(
-                step=k,
-                subtask=plan_step.subtask,
-                view=plan_step.view,
-                rows=int(len(rows)),
-                success=bool(task.success(gt_state, goal)),
-                progress=float(task.progress(gt_state, goal)),
-                twin_success=bool(task.success(twin_state, goal)),
-                twin_progress=float(task.progress(twin_state, goal)),
-                episode_success_in_twin=plan_step.success_in_twin,
-                irreversible=irreversible_results(gt_state, world, cfg.fall_margin_m),
-            )
-            for msg in rec.irreversible:
-                if msg not in result.irreversible:
-                    result.irreversible.append(msg)
-            if rec.success and result.success_step is None:
-                result.success_step = k
-            if cfg.fidelity and plan_step.view in views:
-                t2 = time.perf_counter()
-                view = views[plan_step.view]
-                img_w, seg_w = render_rgb_seg(lw, view, cfg.fidelity_size, cfg.show_arm)
-                img_t, seg_t = render_rgb_seg(tw, view, cfg.fidelity_size, cfg.show_arm)
-                moved = moved_objects(gt_start, gt_state, cfg.moved_tolerance_m)
-                moved |= moved_objects(twin_start, twin_state, cfg.moved_tolerance_m)
-                objs = sorted((moved | set(_goal_objects(world))) & set(gt_ids) & set(twin_ids))
-                rec.psnr = psnr(img_t, img_w)
-                rec.iou = object_ious(seg_t, twin_ids, seg_w, gt_ids, objs)
-                rec.iou_mean = mean_or_none(rec.iou.values())
-                result.images.append({"step": k, "twin": img_t, "world": img_w})
-                t_render += time.perf_counter() - t2
-            result.steps.append(rec)
-            result.final_progress = rec.progress
-            result.twin_final_progress = rec.twin_progress
+                result.steps.append(rec)
+                result.final_progress = rec.progress
+                result.twin_final_progress = rec.twin_progress
+        except StageError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - a trial that crashes is a recorded failure
+            error = f"execution_error: {type(exc).__name__}: {exc}"
         result.grasps = gt_replay.grasps
         if cfg.video and views and result.frames and result.rows_executed % max(cfg.video_every, 1):
             result.frames.append(render_rgb_seg(lw, views[video_view], cfg.video_size, cfg.video_show_arm)[0])
@@ -730,6 +736,9 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
         result.twin_success = twin_ok
         if limits:
             result.success = False
+        elif error:
+            result.success = False
+            result.reason = error
         elif result.irreversible:
             result.success = False
             result.reason = result.irreversible[0]

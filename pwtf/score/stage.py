@@ -65,3 +65,47 @@ def main(
             ext = "mp4" if video[1] == "video/mp4" else "gif"
             (tmp / f"execution.{ext}").write_bytes(video[0])
     return metrics
+
+
+def cli(argv=None) -> int:
+    """python -m pwtf.score.stage WORLD_JSON EPISODE_DIR OUT_DIR [--scene S] [--set key=value ...]"""
+    import argparse
+    import json
+    import sys
+
+    from pwtf.io import StageError
+
+    ap = argparse.ArgumentParser(prog="python -m pwtf.score.stage", description=__doc__)
+    ap.add_argument("world_json")
+    ap.add_argument("episode_dir")
+    ap.add_argument("out_dir")
+    ap.add_argument("--scene", default="")
+    ap.add_argument(
+        "--set",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="ScoreConfig fields, values as JSON (e.g. fidelity=false twin_json='\"t.json\"')",
+    )
+    args = ap.parse_args(argv)
+    cfg = {}
+    for kv in args.set:
+        key, _, val = kv.partition("=")
+        try:
+            cfg[key] = json.loads(val)
+        except json.JSONDecodeError:
+            cfg[key] = val
+    try:
+        m = main(args.world_json, args.episode_dir, args.out_dir, cfg, scene=args.scene)
+    except StageError as exc:
+        print(exc, file=sys.stderr)
+        return 2
+    print(
+        f"[score] success={m['success']} twin_success={m['twin_success']} reason={m['reason'] or '-'} "
+        f"-> {args.out_dir}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(cli())

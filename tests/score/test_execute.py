@@ -225,3 +225,15 @@ def test_pipeline_layout_finds_twin_method_and_stage_metrics(spacebar_twin, epis
         execute_in_world(spacebar_twin[0], ep, ScoreConfig(twin="gt", **FAST))
     with pytest.raises(StageError, match="twin the episode was planned in is missing"):
         execute_in_world(spacebar_twin[0], ep, ScoreConfig(twin="reconstruction", **FAST))
+
+
+def test_a_crashing_trial_is_a_recorded_failure(spacebar_twin, episodes, monkeypatch):
+    from pwtf.score import execute as E
+
+    def boom(self, row, step_index):
+        raise RuntimeError("simulator lost")
+
+    monkeypatch.setattr(E.Replayer, "step", boom)
+    r = execute_in_world(spacebar_twin[0], episodes["good"], ScoreConfig(**FAST))
+    assert r.success is False and r.reason == "execution_error: RuntimeError: simulator lost"
+    schemas.check_metrics("score", r.metrics())
