@@ -11,6 +11,7 @@ torch, on the same keys the torch renderer sorts (REFERENCE.md claims numpy is ~
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -49,14 +50,16 @@ def tabletop_surfels(n: int, seed: int = 0):
     return g
 
 
-def timed(fn, repeat: int) -> float:
+def timed(fn, repeat: int) -> tuple[float, float]:
+    """Median wall-clock and process-CPU seconds (CPU time is steadier on a shared machine)."""
     fn()
-    ts = []
+    wall, cpu = [], []
     for _ in range(repeat):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fn()
-        ts.append(time.perf_counter() - t)
-    return statistics.median(ts)
+        wall.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    return statistics.median(wall), statistics.median(cpu)
 
 
 def bench_one(W: int, H: int, n: int, repeat: int, cuda: bool) -> dict:
@@ -107,15 +110,20 @@ def main(argv=None) -> int:
     cuda = torch.cuda.is_available()
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, CUDA {'yes' if cuda else 'no'}")
     rows = [bench_one(W, H, n, args.repeat, cuda) for W, H, n in ((160, 120, 5000), (320, 240, 20000))]
+    print(f"load average {' '.join(f'{x:.1f}' for x in os.getloadavg())} on {os.cpu_count()} CPUs")
     for r in rows:
         print(f"\n{r['size']}, {r['n']} surfels, {r['pairs/px']:.1f} composited surfels per pixel")
+        print(f"  {'':16s} {'wall ms':>9s} {'cpu ms':>9s}")
         for k, v in r.items():
             if k in ("size", "n", "pairs/px"):
                 continue
-            print(f"  {k:16s} {v * 1e3:9.1f} ms")
-        print(f"  numba fwd is {r['torch fwd'] / r['numba fwd']:.1f}x faster than torch fwd")
-        print(f"  torch fwd+bwd / fwd = {r['torch fwd+bwd'] / r['torch fwd']:.1f}")
-        print(f"  numpy argsort is {r['sort torch'] / r['sort numpy']:.1f}x faster than torch.argsort")
+            print(f"  {k:16s} {v[0] * 1e3:9.1f} {v[1] * 1e3:9.1f}")
+        for i, what in enumerate(("wall", "cpu")):
+            print(
+                f"  {what}: numba fwd {r['torch fwd'][i] / r['numba fwd'][i]:.1f}x faster than torch fwd; "
+                f"torch fwd+bwd / fwd = {r['torch fwd+bwd'][i] / r['torch fwd'][i]:.1f}; "
+                f"numpy argsort {r['sort torch'][i] / r['sort numpy'][i]:.1f}x faster than torch.argsort"
+            )
     return 0
 
 

@@ -124,21 +124,27 @@ def _bboxes(
 ):
     """Conservative integer pixel boxes (inclusive) holding every pixel where alpha >= 1/255.
 
-    3-D term: alpha >= 1/255 needs u^2+v^2 <= r^2 with r^2 = 2 ln(255 o); the disc of radius r lies
-    in the square [-r,r]^2, whose image (all corners in front of the camera) bounds it. Low-pass
-    term: |p - c|^2 <= ln(255 o). A square straddling the near plane gets the whole image.
+    3-D term: alpha >= 1/255 needs u^2+v^2 <= r^2 with r^2 = 2 ln(255 o). The image of that disc
+    is an ellipse; its vertical tangents x = x0 solve sum_k f_k (T0_k - x0 T2_k)^2 = 0 with
+    f = (r^2, r^2, -1) (dual conic), giving the exact x-extent (same for y with T1). Low-pass term:
+    |p - c|^2 <= ln(255 o). A disc reaching the near plane gets the whole image.
     Returns x0, x1, y0, y1 (int64) and a keep mask (N,).
     """
     keep = (z > near) & (z < far) & (o >= ALPHA_MIN)
     lo = np.log(np.maximum(255.0 * o, 1.0))
-    r = np.sqrt(2.0 * lo)
-    corners = np.array([[-1, -1, 1], [1, -1, 1], [-1, 1, 1], [1, 1, 1]], float)
-    cu = corners[None, :, :] * np.stack([r, r, np.ones_like(r)], 1)[:, None, :]  # (N,4,3)
-    hp = np.einsum("nij,nkj->nki", T, cu)  # (N,4,3)
-    w = hp[..., 2]
-    front = (w > near).all(1)
-    ws = np.where(w > near, w, 1.0)
-    px, py = hp[..., 0] / ws, hp[..., 1] / ws
+    r2 = 2.0 * lo
+    f = np.stack([r2, r2, -np.ones_like(r2)], 1)  # (N,3)
+    T0, T1, T2 = T[:, 0], T[:, 1], T[:, 2]
+    # nearest depth on the disc: centre depth minus r times the depth slope along the disc
+    front = T2[:, 2] - np.sqrt(r2 * (T2[:, 0] ** 2 + T2[:, 1] ** 2)) > near
+    a = (f * T2 * T2).sum(1)  # < 0 whenever the disc is in front of the camera
+    a = np.where(front & (a < 0), a, -1.0)
+    with np.errstate(invalid="ignore"):
+        cx, cy = (f * T0 * T2).sum(1) / a, (f * T1 * T2).sum(1) / a
+        hx = np.sqrt(np.maximum(cx * cx - (f * T0 * T0).sum(1) / a, 0.0))
+        hy = np.sqrt(np.maximum(cy * cy - (f * T1 * T1).sum(1) / a, 0.0))
+    px = np.stack([cx - hx, cx + hx], 1)
+    py = np.stack([cy - hy, cy + hy], 1)
     lp = np.sqrt(lo)
     eps = 1e-3
     x0 = np.minimum(px.min(1), m2d[:, 0] - lp) - eps
@@ -352,11 +358,17 @@ def _get_numba_kernels():
 
     @nb.njit(cache=True)
     def bin_tiles(order, x0, x1, y0, y1, n_tx, n_ty):
-        counts = np.zeros(n_tx * n_ty + 1, np.int64)
+        """Per-tile surfel lists in depth order, and per-tile bounds on the number of pairs."""
+        n_tiles = n_tx * n_ty
+        counts = np.zeros(n_tiles + 1, np.int64)
+        bound = np.zeros(n_tiles + 1, np.int64)
         for g in order:
             for ty in range(y0[g] // TILE, y1[g] // TILE + 1):
+                h = min(y1[g], ty * TILE + TILE - 1) - max(y0[g], ty * TILE) + 1
                 for tx in range(x0[g] // TILE, x1[g] // TILE + 1):
+                    w = min(x1[g], tx * TILE + TILE - 1) - max(x0[g], tx * TILE) + 1
                     counts[ty * n_tx + tx + 1] += 1
+                    bound[ty * n_tx + tx + 1] += w * h
         offsets = np.cumsum(counts)
         fill = offsets[:-1].copy()
         lists = np.empty(offsets[-1], np.int64)
@@ -366,110 +378,126 @@ def _get_numba_kernels():
                     t = ty * n_tx + tx
                     lists[fill[t]] = g
                     fill[t] += 1
-        return offsets, lists
+        return offsets, lists, np.cumsum(bound)
 
     @nb.njit(cache=True)
-    def raster(
-        offsets,
-        lists,
-        T,
-        m2d,
-        zc,
-        o,
-        col,
-        nrm,
-        x0,
-        x1,
-        y0,
-        y1,
-        W,
-        H,
-        n_tx,
-        near,
-        cap,
-        out,
-        ncon,
-        vis,
-        write,
-        pix_off,
-        pair_gid,
-    ):
+    def raster(offsets, lists, T, m2d, zc, o, col, nrm, x0, x1, y0, y1, W, H, n_tx, near, cap, out, ncon, vis,
+               write, pair_off, pair_pix, pair_gid, tile_count):  # fmt: skip
+        """Surfel-major compositing per tile: each surfel (front to back) visits only the pixels of
+        its box, so no per-pixel box tests. With ``write``, also emits the composited (pixel, surfel)
+        pairs, grouped by pixel and depth-ordered within a pixel, at pair_off[tile]."""
         n_tiles = len(offsets) - 1
+        npt = TILE * TILE
+        Tr = np.empty(npt)
+        cnt = np.empty(npt, np.int64)
+        acc = np.empty((npt, 13))  # r g b alpha wz median n0 n1 n2 dist A D D2
+        done = np.empty(npt, np.bool_)
+        max_bound = 0
+        for t in range(n_tiles):
+            max_bound = max(max_bound, pair_off[t + 1] - pair_off[t]) if write else 0
+        buf_li = np.empty(max_bound, np.int64)
+        buf_g = np.empty(max_bound, np.int64)
+        start = np.empty(npt + 1, np.int64)
         for t in range(n_tiles):
             tx, ty = t % n_tx, t // n_tx
-            a, b = offsets[t], offsets[t + 1]
-            for py in range(ty * TILE, min(H, ty * TILE + TILE)):
-                for px in range(tx * TILE, min(W, tx * TILE + TILE)):
-                    Tr = 1.0
-                    cnt = 0
-                    r = g_ = bb = acc = dsum = med = 0.0
-                    n0 = n1 = n2 = 0.0
-                    A = D = D2 = dist = 0.0
-                    for k in range(a, b):
-                        g = lists[k]
-                        if px < x0[g] or px > x1[g] or py < y0[g] or py > y1[g]:
+            px0, py0 = tx * TILE, ty * TILE
+            tw, th = min(TILE, W - px0), min(TILE, H - py0)
+            Tr[:] = 1.0
+            cnt[:] = 0
+            acc[:] = 0.0
+            done[:] = False
+            live = tw * th
+            nemit = 0
+            for k in range(offsets[t], offsets[t + 1]):
+                if live == 0:
+                    break
+                g = lists[k]
+                a0, a1, a2 = T[g, 0, 0], T[g, 0, 1], T[g, 0, 2]
+                b0, b1, b2 = T[g, 1, 0], T[g, 1, 1], T[g, 1, 2]
+                c0, c1, c2 = T[g, 2, 0], T[g, 2, 1], T[g, 2, 2]
+                mx, my, zg, og = m2d[g, 0], m2d[g, 1], zc[g], o[g]
+                for py in range(max(y0[g], py0), min(y1[g], py0 + th - 1) + 1):
+                    for px in range(max(x0[g], px0), min(x1[g], px0 + tw - 1) + 1):
+                        li = (py - py0) * TILE + (px - px0)
+                        if done[li]:
                             continue
-                        hu0 = T[g, 0, 0] - px * T[g, 2, 0]
-                        hu1 = T[g, 0, 1] - px * T[g, 2, 1]
-                        hu2 = T[g, 0, 2] - px * T[g, 2, 2]
-                        hv0 = T[g, 1, 0] - py * T[g, 2, 0]
-                        hv1 = T[g, 1, 1] - py * T[g, 2, 1]
-                        hv2 = T[g, 1, 2] - py * T[g, 2, 2]
-                        cx = hu1 * hv2 - hu2 * hv1
-                        cy = hu2 * hv0 - hu0 * hv2
+                        hu0, hu1, hu2 = a0 - px * c0, a1 - px * c1, a2 - px * c2
+                        hv0, hv1, hv2 = b0 - py * c0, b1 - py * c1, b2 - py * c2
                         cz = hu0 * hv1 - hu1 * hv0
-                        dx = px - m2d[g, 0]
-                        dy = py - m2d[g, 1]
-                        rho2 = LOWPASS_INV_VAR * (dx * dx + dy * dy)
-                        rho = rho2
-                        z = zc[g]
+                        dx, dy = px - mx, py - my
+                        rho = LOWPASS_INV_VAR * (dx * dx + dy * dy)
+                        z = zg
                         if abs(cz) > 1e-12:
-                            u = cx / cz
-                            v = cy / cz
+                            u = (hu1 * hv2 - hu2 * hv1) / cz
+                            v = (hu2 * hv0 - hu0 * hv2) / cz
                             rho3 = u * u + v * v
-                            if rho3 <= rho2:
-                                z3 = T[g, 2, 0] * u + T[g, 2, 1] * v + T[g, 2, 2]
+                            if rho3 <= rho:
+                                z3 = c0 * u + c1 * v + c2
                                 if z3 <= near:
                                     continue
                                 rho = rho3
                                 z = z3
-                        al = min(ALPHA_MAX, o[g] * math.exp(-0.5 * rho))
+                        al = min(ALPHA_MAX, og * math.exp(-0.5 * rho))
                         if al < ALPHA_MIN:
                             continue
-                        if Tr < T_MIN or cnt >= cap:
-                            break
-                        w = al * Tr
-                        r += w * col[g, 0]
-                        g_ += w * col[g, 1]
-                        bb += w * col[g, 2]
-                        n0 += w * nrm[g, 0]
-                        n1 += w * nrm[g, 1]
-                        n2 += w * nrm[g, 2]
-                        dist += w * (z * z * A - 2.0 * z * D + D2)
-                        A += w
-                        D += w * z
-                        D2 += w * z * z
-                        acc += w
-                        dsum += w * z
-                        T_next = Tr * (1.0 - al)
-                        if Tr > 0.5 and T_next <= 0.5:
-                            med = z
-                        Tr = T_next
-                        if write:
-                            pair_gid[pix_off[py * W + px] + cnt] = g
-                        cnt += 1
+                        Tl = Tr[li]
+                        w = al * Tl
+                        ac = acc[li]
+                        ac[0] += w * col[g, 0]
+                        ac[1] += w * col[g, 1]
+                        ac[2] += w * col[g, 2]
+                        ac[3] += w
+                        ac[4] += w * z
+                        T_next = Tl * (1.0 - al)
+                        if Tl > 0.5 and T_next <= 0.5:
+                            ac[5] = z
+                        ac[6] += w * nrm[g, 0]
+                        ac[7] += w * nrm[g, 1]
+                        ac[8] += w * nrm[g, 2]
+                        ac[9] += w * (z * z * ac[10] - 2.0 * z * ac[11] + ac[12])
+                        ac[10] += w
+                        ac[11] += w * z
+                        ac[12] += w * z * z
+                        Tr[li] = T_next
+                        cnt[li] += 1
                         vis[g] = True
-                    out[py, px, 0] = r
-                    out[py, px, 1] = g_
-                    out[py, px, 2] = bb
-                    out[py, px, 3] = acc
-                    out[py, px, 4] = dsum / max(acc, 1e-10)
-                    out[py, px, 5] = med
-                    out[py, px, 6] = n0
-                    out[py, px, 7] = n1
-                    out[py, px, 8] = n2
-                    out[py, px, 9] = dist
-                    ncon[py, px] = cnt
+                        if write:
+                            buf_li[nemit] = li
+                            buf_g[nemit] = g
+                            nemit += 1
+                        # nothing after this can count: the next pair would see T < T_MIN or the cap
+                        if T_next < T_MIN or cnt[li] >= cap:
+                            done[li] = True
+                            live -= 1
+            for ly in range(th):
+                for lx in range(tw):
+                    li = ly * TILE + lx
+                    ac = acc[li]
+                    py, px = py0 + ly, px0 + lx
+                    out[py, px, 0] = ac[0]
+                    out[py, px, 1] = ac[1]
+                    out[py, px, 2] = ac[2]
+                    out[py, px, 3] = ac[3]
+                    out[py, px, 4] = ac[4] / max(ac[3], 1e-10)
+                    out[py, px, 5] = ac[5]
+                    out[py, px, 6] = ac[6]
+                    out[py, px, 7] = ac[7]
+                    out[py, px, 8] = ac[8]
+                    out[py, px, 9] = ac[9]
+                    ncon[py, px] = cnt[li]
+            if write:
+                # counting sort of this tile's pairs by pixel (stable: keeps depth order)
+                start[0] = 0
+                for li in range(npt):
+                    start[li + 1] = start[li] + cnt[li]
+                base = pair_off[t]
+                for e in range(nemit):
+                    li = buf_li[e]
+                    j = base + start[li]
+                    start[li] += 1
+                    pair_pix[j] = (py0 + li // TILE) * W + px0 + li % TILE
+                    pair_gid[j] = buf_g[e]
+                tile_count[t] = nemit
 
     _numba_kernels = (bin_tiles, raster)
     return _numba_kernels
@@ -477,62 +505,47 @@ def _get_numba_kernels():
 
 def _numba_prepare(proj: Projected, W, H, near, far):
     """Numpy float64 copies of the projected surfels, boxes and depth-ordered tile lists."""
-    a = {
-        k: np.ascontiguousarray(getattr(proj, k).detach().cpu().double().numpy())
-        for k in ("T", "means2d", "depths", "opacities", "colors", "normals")
-    }
+    names = ("T", "means2d", "depths", "opacities", "colors", "normals")
+    a = {k: np.ascontiguousarray(getattr(proj, k).detach().cpu().double().numpy()) for k in names}
     x0, x1, y0, y1, keep = _bboxes(a["T"], a["means2d"], a["depths"], a["opacities"], W, H, near, far)
     ids = np.flatnonzero(keep)
     order = ids[np.argsort(a["depths"][ids], kind="stable")]
     n_tx, n_ty = (W + TILE - 1) // TILE, (H + TILE - 1) // TILE
     bin_tiles, _ = _get_numba_kernels()
-    offsets, lists = bin_tiles(order, x0, x1, y0, y1, n_tx, n_ty)
-    return a, (x0, x1, y0, y1), offsets, lists, n_tx
+    offsets, lists, bound = bin_tiles(order, x0, x1, y0, y1, n_tx, n_ty)
+    return a, (x0, x1, y0, y1), offsets, lists, bound, n_tx
 
 
 def _numba_raster(proj: Projected, W, H, near, far, cap, write_pairs: bool):
     _, raster = _get_numba_kernels()
-    a, (x0, x1, y0, y1), offsets, lists, n_tx = _numba_prepare(proj, W, H, near, far)
+    a, (x0, x1, y0, y1), offsets, lists, bound, n_tx = _numba_prepare(proj, W, H, near, far)
     out = np.zeros((H, W, 10))
     ncon = np.zeros((H, W), np.int64)
     vis = np.zeros(len(a["depths"]), np.bool_)
-    args = (
-        offsets,
-        lists,
-        a["T"],
-        a["means2d"],
-        a["depths"],
-        a["opacities"],
-        a["colors"],
-        a["normals"],
-        x0,
-        x1,
-        y0,
-        y1,
-        W,
-        H,
-        n_tx,
-        float(near),
-        int(cap),
-        out,
-        ncon,
-        vis,
-    )
-    empty = np.zeros(0, np.int64)
-    raster(*args, False, empty, empty)
+    n_tiles = len(offsets) - 1
+    if write_pairs:
+        pair_pix = np.empty(int(bound[-1]), np.int64)
+        pair_gid = np.empty(int(bound[-1]), np.int64)
+        pair_off = bound
+    else:
+        pair_pix = pair_gid = np.zeros(0, np.int64)
+        pair_off = np.zeros(n_tiles + 1, np.int64)
+    tile_count = np.zeros(n_tiles, np.int64)
+    raster(offsets, lists, a["T"], a["means2d"], a["depths"], a["opacities"], a["colors"], a["normals"],
+           x0, x1, y0, y1, W, H, n_tx, float(near), int(cap), out, ncon, vis,
+           write_pairs, pair_off, pair_pix, pair_gid, tile_count)  # fmt: skip
     if not write_pairs:
         return out, ncon, vis, None, None
-    counts = ncon.reshape(-1)
-    pix_off = np.zeros(len(counts), np.int64)
-    np.cumsum(counts[:-1], out=pix_off[1:])
-    pair_gid = np.empty(int(counts.sum()), np.int64)
-    raster(*args, True, pix_off, pair_gid)
-    pix = np.repeat(np.arange(len(counts), dtype=np.int64), counts)
-    return out, ncon, vis, pix, pair_gid
+    # keep the filled head of each tile's slot
+    total = int(tile_count.sum())
+    first = np.repeat(pair_off[:-1] - (np.cumsum(tile_count) - tile_count), tile_count)
+    idx = np.arange(total, dtype=np.int64) + first
+    return out, ncon, vis, pair_pix[idx], pair_gid[idx]
 
 
 def _pairs_numba(proj: Projected, W: int, H: int, near: float, far: float, cap: int):
-    """Same pairs as :func:`_pairs_numpy`, found by the compiled tile loop (several times faster)."""
+    """Same pairs as :func:`_pairs_numpy` (grouped by pixel, tile by tile), found by the compiled
+    loop in one pass."""
     *_, pix, gid = _numba_raster(proj, W, H, near, far, cap, write_pairs=True)
     return pix, gid
 

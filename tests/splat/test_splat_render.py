@@ -251,3 +251,21 @@ def test_rigid_transform_moves_the_image():
     assert float((a.median_depth - b.median_depth).abs().max()) < 1e-4
     half = g.transformed(T, mask=torch.arange(len(g)) < 10)
     assert torch.equal(half.means[10:], g.means[10:]) and not torch.equal(half.means[:10], g.means[:10])
+
+
+def test_pixel_boxes_are_conservative(monkeypatch):
+    """Whole-image boxes give the same image: the tight ellipse boxes drop no pixel with alpha >= 1/255."""
+    g = _scene(n=300, seed=8)
+    g = g.replace(opacity_logits=torch.full((300,), 6.0))  # opaque: the widest boxes
+    tight = render(g, K, C2W, W, H, backend="numba")
+    real = R._bboxes
+
+    def whole(T, m2d, z, o, W_, H_, near, far):
+        *_, keep = real(T, m2d, z, o, W_, H_, near, far)
+        n = len(z)
+        return np.zeros(n, np.int64), np.full(n, W_ - 1), np.zeros(n, np.int64), np.full(n, H_ - 1), keep
+
+    monkeypatch.setattr(R, "_bboxes", whole)
+    full = render(g, K, C2W, W, H, backend="numba")
+    for k in KEYS:
+        assert torch.equal(getattr(tight, k), getattr(full, k)), k

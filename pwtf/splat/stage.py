@@ -1,0 +1,224 @@
+"""The splat stage: fit 2D Gaussian surfels to the posed keyframes of the poses stage.
+
+Evaluation means something: the held-out frames are one contiguous stretch of the orbit with a gap
+of ``holdout_gap`` frames on each side removed from training, so no held-out view has a training
+neighbour a few degrees away. Where a synthetic scene has ground-truth depth frames, the fitted
+surfels are rendered from those true cameras and their median depth compared with the true depth.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import resource
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from pwtf import schemas
+from pwtf.io import StageError, atomic_path, dumps
+
+STAGE = "splat"
+
+
+def _train_default():
+    from pwtf.splat.train import SplatTrainConfig
+
+    return SplatTrainConfig()
+
+
+@dataclass
+class SplatStageConfig:
+    train: Any = field(default_factory=_train_default)
+    """pwtf.splat.train.SplatTrainConfig: iterations, learning rates, regularisers, density control."""
+    train_width: int = 320
+    """Keyframes are resized to this width for fitting (height keeps the aspect ratio)."""
+    eval_width: int = 344
+    """Held-out evaluation resolution (>= 256 px on each side: the planning render size)."""
+    holdout_fraction: float = 0.12
+    """Fraction of the keyframes held out, as one contiguous stretch of the orbit."""
+    holdout_gap: int = 2
+    """Frames on each side of the held-out stretch used for neither training nor evaluation."""
+    max_init_points: int = 20000
+    """Cap on SfM points used to initialise the surfels (random subset)."""
+    preview_views: int = 3
+    """Held-out views shown in preview.png (truth | render | depth | normals)."""
+    work_dir: str = ".pwtf_work/splat"
+    """Resumable checkpoints live here (outside DVC's outputs), keyed by inputs and config."""
+
+
+def scaled_K(K: np.ndarray, s: float) -> np.ndarray:
+    """Intrinsics of an image resized by ``s`` (pixel centres at integers)."""
+    K2 = np.array(K, float)
+    K2[0, 0] *= s
+    K2[1, 1] *= s
+    K2[0, 2] = (K[0, 2] + 0.5) * s - 0.5
+    K2[1, 2] = (K[1, 2] + 0.5) * s - 0.5
+    return K2
+
+
+def split_holdout(n: int, fraction: float, gap: int) -> tuple[list[int], list[int]]:
+    """(train, held-out) indices: one contiguous held-out stretch in the middle of the orbit."""
+    k = max(1, int(round(n * fraction)))
+    start = (n - k) // 2
+    held = list(range(start, start + k))
+    banned = set(range(start - gap, start + k + gap))
+    train = [i for i in range(n) if i not in banned]
+    if len(train) < 3:
+        raise StageError(
+            STAGE,
+            f"only {n} keyframes: too few to hold {k} out with a gap of {gap}",
+            fix="use more keyframes (poses.keyframes.num) or splat.holdout_gap=0",
+        )
+    return train, held
+
+
+def _load_images(cams: schemas.Cameras, root: Path, idx: list[int], width: int):
+    s = width / cams.width
+    height = int(round(cams.height * s))
+    imgs = []
+    for i in idx:
+        f = root / cams.frames[i].file
+        img = cv2.imread(str(f), cv2.IMREAD_COLOR)
+        if img is None:
+            raise StageError(
+                STAGE,
+                "keyframe image is missing or unreadable",
+                f,
+                "re-run the poses stage (dvc repro poses@<scene>)",
+            )
+        if img.shape[1] != cams.width or img.shape[0] != cams.height:
+            raise StageError(
+                STAGE,
+                f"image is {img.shape[1]}x{img.shape[0]} but cameras.json says {cams.width}x{cams.height}",
+                f,
+                "re-run the poses stage",
+            )
+        img = cv2.resize(img, (width, height), interpolation=cv2.INTER_AREA)
+        imgs.append(cv2.cvtColor(img, cv2.COLOR_BGR2RGB))
+    c2ws = np.array([np.array(cams.frames[i].c2w, float) for i in idx])
+    if not np.isfinite(c2ws).all():
+        raise StageError(STAGE, "cameras.json holds NaN or infinite poses", root / "cameras.json")
+    return np.stack(imgs), scaled_K(np.array(cams.K), s), c2ws
+
+
+def _points(poses_dir: Path, cap: int, seed: int):
+    from pwtf.poses.export import read_ply
+
+    path = poses_dir / "points.ply"
+    if not path.is_file():
+        raise StageError(STAGE, "SfM points are missing", path, "re-run the poses stage")
+    xyz, rgb = read_ply(path)
+    if len(xyz) == 0:
+        raise StageError(
+            STAGE,
+            "zero SfM points to initialise the surfels from",
+            path,
+            "the poses stage registered no structure: check its metrics.json",
+        )
+    if len(xyz) > cap:
+        keep = np.random.default_rng(seed).choice(len(xyz), cap, replace=False)
+        xyz, rgb = xyz[keep], rgb[keep]
+    return xyz, rgb
+
+
+def _work_key(poses_dir: Path, cfg: SplatStageConfig) -> str:
+    h = hashlib.sha256((poses_dir / "cameras.json").read_bytes())
+    h.update(json.dumps(dataclasses.asdict(cfg), sort_keys=True, default=str).encode())
+    return h.hexdigest()[:16]
+
+
+def _gt_depth_frames(gt_dir: Path | None):
+    if gt_dir is None or not (gt_dir / "frames").is_dir():
+        return []
+    frames = []
+    for f in sorted((gt_dir / "frames").glob("*.npz")):
+        with np.load(f, allow_pickle=False) as d:
+            frames.append({"depth": d["depth"], "K": d["K"], "c2w": d["c2w"], "rgb": d["rgb"]})
+    return frames
+
+
+def _depth_error_mm(gaussians, frames) -> float | None:
+    from pwtf.splat.render import render
+
+    errs = []
+    for fr in frames:
+        h, w = fr["depth"].shape
+        out = render(gaussians, fr["K"], fr["c2w"], w, h, backend="numba")
+        med, alpha = np.asarray(out.median_depth), np.asarray(out.alpha)
+        ok = np.isfinite(fr["depth"]) & (fr["depth"] > 0) & (alpha >= 0.5) & (med > 0)
+        errs.append(np.abs(med[ok] - fr["depth"][ok]))
+    e = np.concatenate(errs) if errs else np.zeros(0)
+    return float(np.median(e) * 1000) if len(e) else None
+
+
+def _preview(path: Path, gaussians, imgs, K, c2ws, n: int):
+    from pwtf.splat.render import render
+
+    rows = []
+    for v in np.linspace(0, len(imgs) - 1, min(n, len(imgs))).astype(int):
+        h, w = imgs[v].shape[:2]
+        out = render(gaussians, K, c2ws[v], w, h, backend="numba")
+        rgb = (np.clip(np.asarray(out.rgb), 0, 1) * 255).astype(np.uint8)
+        d = np.asarray(out.median_depth)
+        valid = d > 0
+        lo, hi = np.percentile(d[valid], [2, 98]) if valid.any() else (0, 1)
+        dn = np.clip((d - lo) / max(hi - lo, 1e-6), 0, 1)
+        depth = cv2.applyColorMap((255 - dn * 255).astype(np.uint8), cv2.COLORMAP_VIRIDIS)[..., ::-1]
+        depth[~valid] = 0
+        nrm = ((np.asarray(out.normals) * 0.5 + 0.5).clip(0, 1) * 255).astype(np.uint8)
+        rows.append(np.concatenate([imgs[v], rgb, depth, nrm], axis=1))
+    sheet = np.concatenate(rows, axis=0)
+    cv2.imwrite(str(path), cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR))
+
+
+def main(poses_dir, out_dir, cfg: SplatStageConfig | None = None, gt_dir=None) -> dict:
+    """Fit, evaluate and write ``out_dir``: gaussians.ply, metrics.json, preview.png (atomically)."""
+    from pwtf.splat.ply import write_ply
+    from pwtf.splat.train import evaluate, fit
+
+    cfg = cfg or SplatStageConfig()
+    poses_dir, out_dir = Path(poses_dir), Path(out_dir)
+    cams = schemas.load(poses_dir / "cameras.json", schemas.Cameras, STAGE)
+    train_idx, held_idx = split_holdout(len(cams.frames), cfg.holdout_fraction, cfg.holdout_gap)
+    imgs, K, c2ws = _load_images(cams, poses_dir, train_idx, cfg.train_width)
+    xyz, rgb = _points(poses_dir, cfg.max_init_points, cfg.train.seed)
+    work = Path(cfg.work_dir) / _work_key(poses_dir, cfg)
+    train_cfg = dataclasses.replace(cfg.train, checkpoint_dir=str(work))
+    t0 = time.perf_counter()
+    gaussians = fit(imgs, K, c2ws, xyz, rgb, train_cfg)
+    fit_time = time.perf_counter() - t0
+    if not np.isfinite(gaussians.means.detach().cpu().numpy()).all():
+        raise StageError(STAGE, "the fit diverged (NaN surfels)", fix="lower the learning rates")
+    held_imgs, held_K, held_c2w = _load_images(cams, poses_dir, held_idx, cfg.eval_width)
+    ev = evaluate(gaussians, held_imgs, held_K, held_c2w, backend="numba")
+    train_ev = evaluate(
+        gaussians, imgs[:: max(1, len(imgs) // 4)], K, c2ws[:: max(1, len(imgs) // 4)], backend="numba"
+    )
+    metrics = {
+        "psnr": ev["psnr"],
+        "ssim": ev["ssim"],
+        "psnr_train": train_ev["psnr"],
+        "num_gaussians": int(gaussians.means.shape[0]),
+        "fit_time_s": round(fit_time, 2),
+        "peak_memory_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+        "train_views": len(train_idx),
+        "held_out_views": held_idx,
+        "eval_size": list(held_imgs.shape[2:0:-1]),
+        "iterations": cfg.train.iterations,
+    }
+    depth_mm = _depth_error_mm(gaussians, _gt_depth_frames(Path(gt_dir) if gt_dir else None))
+    if depth_mm is not None:
+        metrics["depth_error_mm_median"] = depth_mm
+    schemas.check_metrics(STAGE, metrics)
+    with atomic_path(out_dir, STAGE) as tmp:
+        tmp.mkdir(parents=True)
+        write_ply(tmp / "gaussians.ply", gaussians)
+        (tmp / "metrics.json").write_text(dumps(metrics))
+        _preview(tmp / "preview.png", gaussians, held_imgs, held_K, held_c2w, cfg.preview_views)
+    return metrics
