@@ -147,3 +147,62 @@ def noop_policy(steps: int = 2) -> Policy:
         return [0.0] * 7 if k < steps else None
 
     return policy
+
+
+def cucumber_basket_policy(world) -> Policy:
+    """Scripted pick and place in 7-D actions: over the cucumber with the fingers across it, down,
+    close, up, over the basket (turned along it), down, open, up; None when done."""
+    import math
+
+    from pwtf.tasks.cucumber_basket import _grasp_yaw, _yaw
+
+    goal = world.goal
+    st = {"phase": 0, "waited": False, "at": None}
+
+    def policy(tw, s: SceneState, k: int):
+        c, b = s.objects[goal["object"]], s.objects[goal["container"]]
+        ee = np.asarray(s.robot.ee_position)
+        ee_yaw = p.getEulerFromQuaternion(s.robot.ee_quaternion)[2]
+        if st["at"] is None:
+            st["at"] = (
+                c.position[0],
+                c.position[1],
+                max(c.position[2], 0.018),
+                _grasp_yaw(_yaw(c.quaternion), world),
+            )
+        cx, cy, gz, grasp_yaw = st["at"]
+        place_yaw = _grasp_yaw(_yaw(b.quaternion), world)
+        bx, by = b.position[0], b.position[1]
+        rim = b.position[2] + goal["rim_z"]
+        phases = [
+            ((cx, cy, gz + 0.12), grasp_yaw, 0.0),
+            ((cx, cy, gz), grasp_yaw, 0.0),
+            (None, None, 1.0),
+            ((cx, cy, rim + 0.10), grasp_yaw, 1.0),
+            ((bx, by, rim + 0.10), place_yaw, 1.0),
+            ((bx, by, rim + 0.035), place_yaw, 1.0),
+            (None, None, 0.0),
+            ((bx, by, rim + 0.15), place_yaw, 0.0),
+        ]
+        while st["phase"] < len(phases):
+            target, yaw, finger = phases[st["phase"]]
+            if target is None:  # one action in place to close or open the fingers
+                if not st["waited"]:
+                    st["waited"] = True
+                    return [0.0] * 6 + [finger]
+                st["waited"] = False
+                st["phase"] += 1
+                continue
+            d = np.asarray(target) - ee
+            dyaw = math.remainder(yaw - ee_yaw, 2 * math.pi)
+            if np.linalg.norm(d) < 0.008 and abs(dyaw) < 0.03:
+                st["phase"] += 1
+                continue
+            a = np.zeros(7)
+            a[:3] = np.clip(d, -ACTION_SCALE[:3], ACTION_SCALE[:3])
+            a[5] = float(np.clip(dyaw, -ACTION_SCALE[5], ACTION_SCALE[5]))
+            a[6] = finger
+            return a.tolist()
+        return None
+
+    return policy

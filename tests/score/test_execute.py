@@ -237,3 +237,30 @@ def test_a_crashing_trial_is_a_recorded_failure(spacebar_twin, episodes, monkeyp
     r = execute_in_world(spacebar_twin[0], episodes["good"], ScoreConfig(**FAST))
     assert r.success is False and r.reason == "execution_error: RuntimeError: simulator lost"
     schemas.check_metrics("score", r.metrics())
+
+
+def test_scripted_pick_and_place_in_world(tmp_path_factory, tmp_path):
+    """cucumber_basket: a grasp (stopped at the force threshold) carried into the basket in both
+    worlds; the carried cucumber's masks drift apart between twin and world (IoU < 1)."""
+    from pwtf.score.scripted import cucumber_basket_policy, scripted_episode
+    from pwtf.tasks import get_task
+    from pwtf.twin.fixtures import cached_gt_twin
+
+    world_json, twin_json = cached_gt_twin("cucumber_basket", 0, tmp_path_factory)
+    world = schemas.load(world_json, World)
+    task = get_task(world.task)
+    ep = scripted_episode(
+        twin_json,
+        tmp_path / "ep",
+        cucumber_basket_policy(world),
+        instruction=world.instruction,
+        max_steps=30,
+        success=lambda s: task.success(s, world.goal),
+    )
+    assert ep.success_in_twin
+    cfg = ScoreConfig(twin_json=str(twin_json), video=False, preview_size=0, fidelity_size=64)
+    r = execute_in_world(world_json, tmp_path / "ep", cfg)
+    assert r.success and r.twin_success, r.reason
+    assert len(r.grasps) == 1 and r.grasps[0]["force"] >= cfg.grasp_force
+    ious = [s.iou["cucumber"] for s in r.steps if s.iou.get("cucumber") is not None]
+    assert ious[0] > 0.95 and min(ious) < 0.99
