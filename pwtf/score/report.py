@@ -21,7 +21,9 @@ import numpy as np
 
 from pwtf.score import media
 
-STAGES_SHOWN = ("scan", "poses", "splat", "mesh", "segment", "twin", "plan")
+STAGES_SHOWN = ("scan", "poses", "splat", "mesh", "segment", "twin", "twin_gt", "plan")
+"""Stages whose metrics.json the report shows (data/scenes/<S>/ for scan, the episode folder or
+data/plan/<S>/ for plan, data/<stage>/<S>/ for the others)."""
 
 
 @dataclass
@@ -125,11 +127,15 @@ def _kv_table(d: dict, max_rows: int) -> str:
     return f"<table>{body}</table>"
 
 
-def _stage_metrics(data_root: Path | None, scene: str, cfg: ReportConfig) -> str:
+def _stage_metrics(
+    data_root: Path | None, scene: str, cfg: ReportConfig, episode_dir: Path | None = None
+) -> str:
     parts = []
     for stage in STAGES_SHOWN:
         path = None
-        if data_root is not None:
+        if stage == "plan" and episode_dir is not None and (episode_dir / "metrics.json").is_file():
+            path = episode_dir / "metrics.json"
+        elif data_root is not None:
             folder = data_root / "scenes" / scene if stage == "scan" else data_root / stage / scene
             path = folder / "metrics.json"
         if path is None or not path.is_file():
@@ -236,7 +242,7 @@ def scene_report(
         out.append(_img(budget, path=sheet, caption="scan contact sheet"))
     else:
         out.append('<p class="note">no scan contact sheet (data/scenes/&lt;scene&gt;/contact_sheet.png)</p>')
-    out.append("<h2>Stage metrics</h2>" + _stage_metrics(data_root, scene, cfg))
+    out.append("<h2>Stage metrics</h2>" + _stage_metrics(data_root, scene, cfg, episode_dir))
     # Twin beside the splat render.
     out.append("<h2>Twin and reconstruction</h2>")
     prev = getattr(result, "previews", {}) or {}
