@@ -38,6 +38,12 @@ def test_short_planned_episode_is_scored(spacebar_twin, tmp_path):
     assert m["success"] is False and m["reason"].startswith("criterion_not_met")
     assert m["method"] == "pwtf" and m["critic"] == "oracle"
     assert json.loads((tmp_path / "score" / "metrics.json").read_text())["success"] is False
+    # The twin side restores the planner's own saved states: its progress is the planner's.
+    planned = [
+        a["progress_in_twin"] for a in json.loads((tmp_path / "ep" / "actions.json").read_text())["actions"]
+    ]
+    scored = [s["twin_progress"] for s in m["fidelity"]["per_step"]]
+    assert scored == pytest.approx(planned, abs=1e-6)
 
 
 @pytest.mark.slow
