@@ -83,6 +83,8 @@ class ReconstructConfig:
     cucumber_basket test scene (surface samples, 3 mm noise): 0.5 cm loses 13 % of the cucumber's
     Gaussians, 1 / 2 / 6 cm (the paper's) all keep ~96 % of the objects' and ~98 % of the table's,
     since a Gaussian also has to be nearer the object than the background mesh."""
+    object_clearance: float = 0.01
+    """Background collision faces nearer than this to an object's closed mesh are dropped."""
     table_thickness: float = 0.03
     """Thickness of the background's table box (under the table plane)."""
     table_margin: float = 0.05
@@ -322,7 +324,7 @@ def object_urdf(name: str, mass: float, inertia: np.ndarray, rgba) -> str:
 
 def background_urdf(box_center, box_half, rpy, has_mesh: bool, rgba) -> str:
     mesh = (
-        '\n    <collision>\n      <geometry><mesh filename="collision.obj" scale="1 1 1"/></geometry>\n'
+        '\n    <collision concave="yes">\n      <geometry><mesh filename="collision.obj" scale="1 1 1"/></geometry>\n'
         "    </collision>"
         if has_mesh
         else ""
@@ -385,6 +387,31 @@ def anchor_gaussians(
     k = d.argmin(0)
     best = d[k, np.arange(len(means))]
     return np.where((best < radius) & (best <= d_bg), k + 1, 0).astype(np.int64)
+
+
+def background_collision(
+    bg: trimesh.Trimesh, plane: Plane, object_meshes: list[trimesh.Trimesh], cfg: ReconstructConfig
+) -> trimesh.Trimesh | None:
+    """The background's parts above the table (static clutter) as one concave collision mesh, or
+    None. Faces within ``object_clearance`` of an object and connected parts smaller than
+    ``segment.min_candidate_faces`` are left out: TSDF crumbs at an object's rim would otherwise
+    sit inside its hulls and kick it at load."""
+    if len(bg.faces) == 0:
+        return None
+    keep = plane.height(bg.triangles_center) > cfg.segment.min_height
+    for m in object_meshes:
+        if keep.any():
+            idx = np.nonzero(keep)[0]
+            keep[idx[_distance(m, bg.triangles_center[idx]) < cfg.object_clearance]] = False
+    if keep.sum() < cfg.segment.min_candidate_faces:
+        return None
+    part = bg.submesh([np.nonzero(keep)[0]], append=True)
+    labels = trimesh.graph.connected_component_labels(part.face_adjacency, node_count=len(part.faces))
+    sizes = np.bincount(labels)
+    big = sizes[labels] >= cfg.segment.min_candidate_faces
+    if big.sum() == 0:
+        return None
+    return part.submesh([np.nonzero(big)[0]], append=True)
 
 
 # ----------------------------------------------------------------------------- the twin
@@ -478,11 +505,11 @@ def build_twin(
     bdir.mkdir()
     bg.export(bdir / "visual.obj")
     bg.export(bdir / "background.ply")
-    h_faces = seg.plane.height(bg.triangles_center) if len(bg.faces) else np.zeros(0)
-    above = np.nonzero(h_faces > cfg.segment.min_height)[0]
-    has_mesh = len(above) >= cfg.segment.min_candidate_faces
+    collision = background_collision(bg, seg.plane, object_meshes, cfg)
+    has_mesh = collision is not None
     if has_mesh:
-        bg.submesh([above], append=True).export(bdir / "collision.obj")
+        collision.export(bdir / "collision.obj")
+        stats["background_collision_faces"] = len(collision.faces)
     e1, e2 = seg.plane.basis()
     T = plane_frame(seg.plane)
     pv = (np.asarray(seg.mesh.vertices) - T[:3, 3]) @ T[:3, :3]

@@ -60,11 +60,13 @@ def render(cid: int, c2w: np.ndarray):
     return depth, rgb
 
 
-def make_scene(root: Path, task: str = "cucumber_basket", seed: int = 0, views: int = 30) -> dict:
+def make_scene(
+    root: Path, task: str = "cucumber_basket", seed: int = 0, views: int = 30, distractors: int = 0
+) -> dict:
     """world/ (ground truth), scene.ply (TSDF of true depth), cameras.json; returns paths + timings."""
     root = Path(root)
     t0 = time.perf_counter()
-    world, _ = generate_world(SceneConfig(task=task, seed=seed), root / "world")
+    world, _ = generate_world(SceneConfig(task=task, seed=seed, distractors=distractors), root / "world")
     objs = [o for o in world.objects if o.role not in ("table", "board")]
     centre = np.mean([o.pose.position for o in objs], axis=0)
     c2ws = orbit(centre, views)

@@ -88,6 +88,20 @@ def test_loads_from_a_copied_folder_and_settles(built, tmp_path):
         assert set(disp) >= {"cucumber", "basket", "background"}
         assert max(disp[n] for n in ("cucumber", "basket")) < 2.0
         assert tw.robot is not None
+        # The basket is hollow (convex hulls, not one hull): a ball dropped in lands on its floor.
+        import pybullet as p
+
+        c, pos = tw.client, tw.twin.objects[1].pose.position
+        ball = p.createMultiBody(
+            0.05,
+            p.createCollisionShape(p.GEOM_SPHERE, radius=0.015, physicsClientId=c),
+            basePosition=[pos[0], pos[1], 0.12],
+            physicsClientId=c,
+        )
+        for _ in range(400):
+            p.stepSimulation(physicsClientId=c)
+        z = p.getBasePositionAndOrientation(ball, physicsClientId=c)[0][2]
+        assert z - 0.015 < 0.02, z  # seen ~0.011 (true floor top 0.006; the rim is at ~0.06)
     finally:
         tw.close()
 
@@ -170,3 +184,38 @@ def test_nothing_named_gives_a_twin_without_objects(tmp_path):
     assert twin.objects == [] and len(twin.views) == 4
     tw = load(twin_json)
     tw.close()
+
+
+def test_crumbs_at_an_object_are_not_background_collision():
+    box = trimesh.creation.box([0.06, 0.06, 0.06]).apply_translation([0, 0, 0.03])
+    clutter = (
+        trimesh.creation.box([0.05, 0.05, 0.05]).subdivide().subdivide().apply_translation([0.3, 0, 0.025])
+    )
+    crumb = trimesh.creation.icosphere(1, 0.004).apply_translation([0.0, 0.0, 0.062])  # on the box's top
+    bg = trimesh.util.concatenate([clutter, crumb])
+    cfg = R.ReconstructConfig()
+    col = R.background_collision(bg, Plane(np.array([0.0, 0.0, 1.0]), 0.0), [box], cfg)
+    assert col is not None and col.bounds[0][0] > 0.2  # the clutter stays, the crumb goes
+
+
+@pytest.mark.slow
+def test_scene_with_distractors(tmp_path):
+    """cucumber_basket seed 1 with 3 distractors (they stay static background): ~60 s."""
+    scene = seg_scene.make_scene(tmp_path / "scene", seed=1, distractors=3)
+    seg = SegmentConfig(movable=["cucumber"], targets=["basket"], points=oracle_points(scene["world_json"]))
+    twin_json = R.main(
+        scene["mesh"],
+        None,
+        scene["cameras"],
+        scene["instruction"],
+        None,
+        tmp_path / "twin",
+        R.ReconstructConfig(segment=seg),
+        ground_truth_world=scene["world_json"],
+    )
+    m = json.loads((twin_json.parent / "metrics.json").read_text())
+    print(json.dumps(m["ground_truth"], indent=1), m["settle"])
+    assert m["candidates"] >= 5  # cucumber, basket and the distractors
+    assert m["ground_truth"]["cucumber"]["fscore_5mm"] > 0.9
+    assert m["ground_truth"]["basket"]["fscore_5mm"] > 0.85
+    assert max(m["settle"]["displacement_mm"].values()) < 2.0
