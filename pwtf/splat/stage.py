@@ -46,6 +46,10 @@ class SplatStageConfig:
     """Frames on each side of the held-out stretch used for neither training nor evaluation."""
     max_init_points: int = 20000
     """Cap on SfM points used to initialise the surfels (random subset)."""
+    background: str = "auto"
+    """Colour behind the surfels in training and evaluation: "auto" = the commonest colour of the
+    training images' border ring (a scan's plain backdrop has no SfM points, so no surfels there),
+    else "black" / "white" or "r,g,b" in [0,1]."""
     preview_views: int = 3
     """Held-out views shown in preview.png (truth | render | depth | normals)."""
     work_dir: str = ".pwtf_work/splat"
@@ -127,6 +131,34 @@ def _points(poses_dir: Path, cap: int, seed: int):
     return xyz, rgb
 
 
+def background_colour(imgs: np.ndarray, spec: str = "auto", ring: float = 0.05) -> tuple[float, ...]:
+    """RGB in [0,1] for ``spec`` (see SplatStageConfig.background); "auto" takes the commonest
+    colour (8 levels per channel) among the pixels of each image's outer ``ring`` and averages
+    the pixels in that bin."""
+    named = {"black": (0.0, 0.0, 0.0), "white": (1.0, 1.0, 1.0)}
+    if spec in named:
+        return named[spec]
+    if spec != "auto":
+        try:
+            rgb = tuple(float(x) for x in str(spec).split(","))
+        except ValueError:
+            rgb = ()
+        if len(rgb) != 3 or not all(0.0 <= x <= 1.0 for x in rgb):
+            raise StageError(STAGE, f"splat.background {spec!r} is not auto, black, white or r,g,b in [0,1]")
+        return rgb
+    imgs = np.asarray(imgs)
+    h, w = imgs.shape[1:3]
+    b = max(1, int(round(min(h, w) * ring)))
+    mask = np.zeros((h, w), bool)
+    mask[:b], mask[-b:], mask[:, :b], mask[:, -b:] = True, True, True, True
+    px = imgs[:, mask].reshape(-1, 3).astype(np.float64)
+    px = px / 255.0 if imgs.dtype == np.uint8 else px
+    q = np.clip((px * 8).astype(int), 0, 7)
+    code = q[:, 0] * 64 + q[:, 1] * 8 + q[:, 2]
+    top = np.bincount(code, minlength=512).argmax()
+    return tuple(float(x) for x in px[code == top].mean(0))
+
+
 def _work_key(poses_dir: Path, cfg: SplatStageConfig) -> str:
     h = hashlib.sha256((poses_dir / "cameras.json").read_bytes())
     h.update(json.dumps(dataclasses.asdict(cfg), sort_keys=True, default=str).encode())
@@ -157,13 +189,13 @@ def _depth_error_mm(gaussians, frames) -> float | None:
     return float(np.median(e) * 1000) if len(e) else None
 
 
-def _preview(path: Path, gaussians, imgs, K, c2ws, n: int):
+def _preview(path: Path, gaussians, imgs, K, c2ws, n: int, background=(0.0, 0.0, 0.0)):
     from pwtf.splat.render import render
 
     rows = []
     for v in np.linspace(0, len(imgs) - 1, min(n, len(imgs))).astype(int):
         h, w = imgs[v].shape[:2]
-        out = render(gaussians, K, c2ws[v], w, h, backend="numba")
+        out = render(gaussians, K, c2ws[v], w, h, backend="numba", background=background)
         rgb = (np.clip(np.asarray(out.rgb), 0, 1) * 255).astype(np.uint8)
         d = np.asarray(out.median_depth)
         valid = d > 0
@@ -189,17 +221,17 @@ def main(poses_dir, out_dir, cfg: SplatStageConfig | None = None, gt_dir=None) -
     imgs, K, c2ws = _load_images(cams, poses_dir, train_idx, cfg.train_width)
     xyz, rgb = _points(poses_dir, cfg.max_init_points, cfg.train.seed)
     work = Path(cfg.work_dir) / _work_key(poses_dir, cfg)
-    train_cfg = dataclasses.replace(cfg.train, checkpoint_dir=str(work))
+    bg = background_colour(imgs, cfg.background)
+    train_cfg = dataclasses.replace(cfg.train, checkpoint_dir=str(work), background=bg)
     t0 = time.perf_counter()
     gaussians = fit(imgs, K, c2ws, xyz, rgb, train_cfg)
     fit_time = time.perf_counter() - t0
     if not np.isfinite(gaussians.means.detach().cpu().numpy()).all():
         raise StageError(STAGE, "the fit diverged (NaN surfels)", fix="lower the learning rates")
     held_imgs, held_K, held_c2w = _load_images(cams, poses_dir, held_idx, cfg.eval_width)
-    ev = evaluate(gaussians, held_imgs, held_K, held_c2w, backend="numba")
-    train_ev = evaluate(
-        gaussians, imgs[:: max(1, len(imgs) // 4)], K, c2ws[:: max(1, len(imgs) // 4)], backend="numba"
-    )
+    ev = evaluate(gaussians, held_imgs, held_K, held_c2w, backend="numba", background=bg)
+    every = max(1, len(imgs) // 4)
+    train_ev = evaluate(gaussians, imgs[::every], K, c2ws[::every], backend="numba", background=bg)
     metrics = {
         "psnr": ev["psnr"],
         "ssim": ev["ssim"],
@@ -211,6 +243,7 @@ def main(poses_dir, out_dir, cfg: SplatStageConfig | None = None, gt_dir=None) -
         "held_out_views": held_idx,
         "eval_size": list(held_imgs.shape[2:0:-1]),
         "iterations": cfg.train.iterations,
+        "background": [round(x, 4) for x in bg],
     }
     depth_mm = _depth_error_mm(gaussians, _gt_depth_frames(Path(gt_dir) if gt_dir else None))
     if depth_mm is not None:
@@ -220,5 +253,5 @@ def main(poses_dir, out_dir, cfg: SplatStageConfig | None = None, gt_dir=None) -
         tmp.mkdir(parents=True)
         write_ply(tmp / "gaussians.ply", gaussians)
         (tmp / "metrics.json").write_text(dumps(metrics))
-        _preview(tmp / "preview.png", gaussians, held_imgs, held_K, held_c2w, cfg.preview_views)
+        _preview(tmp / "preview.png", gaussians, held_imgs, held_K, held_c2w, cfg.preview_views, bg)
     return metrics

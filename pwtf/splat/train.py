@@ -344,6 +344,10 @@ def fit(
 def _fit(images, K, c2ws, init_points, init_colors, cfg, callback, history):
     from tqdm.auto import tqdm
 
+    if cfg.backend not in ("torch", "gsplat"):
+        raise StageError(
+            STAGE, f"splat training needs a differentiable backend ('torch' or 'gsplat'), not {cfg.backend!r}"
+        )
     dev = torch.device(cfg.device)
     imgs, Ks, cams = _prep_views(images, K, c2ws, dev)
     V, H, W, _ = imgs.shape
@@ -420,14 +424,14 @@ def _fit(images, K, c2ws, init_points, init_colors, cfg, callback, history):
         loss.backward()
         stats["loss"] = float(loss.detach())
         stats["psnr"] = psnr(out.rgb.detach(), gt)
-        with torch.no_grad():
-            # screen-space gradient proxy, 3DGS units: |dL/dmu| * depth / f * W/2
-            vis = out.visible
-            if cfg.densify_from_iter <= it < cfg.densify_until_iter and bool(vis.any()):
+        grad = g.means.grad
+        if grad is not None and cfg.densify_from_iter <= it < cfg.densify_until_iter:
+            with torch.no_grad():
+                # screen-space gradient proxy, 3DGS units: |dL/dmu| * depth / f * W/2
+                vis = out.visible if out.visible is not None else grad.norm(dim=1) > 0
                 w2c = torch.linalg.inv(cams[v])
                 z = (g.means[vis] @ w2c[:3, :3].T + w2c[:3, 3])[:, 2].clamp_min(1e-6)
-                gpx = g.means.grad[vis].norm(dim=1) * z / Ks[v][0, 0] * (W / 2)
-                grad_acc[vis] += gpx
+                grad_acc[vis] += grad[vis].norm(dim=1) * z / Ks[v][0, 0] * (W / 2)
                 grad_cnt[vis] += 1
         opt.step()
         opt.zero_grad(set_to_none=True)

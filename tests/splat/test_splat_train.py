@@ -128,6 +128,7 @@ def test_shuffled_cameras_miss_the_floor(scene):
     cams = s["c2ws"][~test][np.roll(np.arange((~test).sum()), 3)]
     g = fit(s["imgs"][~test], s["K"], cams, s["pts"], s["cols"], _cfg())
     res = evaluate(g, s["imgs"][test], s["K"], s["c2ws"][test], background=WHITE)
+    print(f"held-out PSNR with shuffled training cameras {res['psnr']:.2f} dB")
     assert res["psnr"] < PSNR_FLOOR - 1
 
 
@@ -188,3 +189,16 @@ def test_ssim_and_depth_normals():
     c2w = torch.tensor(geometry.look_at([0, 0, 1], [0, 0, 0], up=(0, 1, 0)), dtype=torch.float32)
     n = depth_normals(torch.ones(20, 24), K, c2w)
     assert torch.allclose(n[1:-1, 1:-1], torch.tensor([0.0, 0.0, 1.0]), atol=1e-5)
+
+
+def test_forward_only_backend_is_refused(scene):
+    s = scene
+    with pytest.raises(StageError, match="differentiable"):
+        fit(
+            s["imgs"][:1],
+            s["K"],
+            s["c2ws"][:1],
+            s["pts"][:20],
+            s["cols"][:20],
+            _cfg(iterations=1, backend="numba"),
+        )

@@ -1,0 +1,110 @@
+"""The splat stage end to end on a small posed pybullet scene: outputs exist and are readable, the
+held-out PSNR clears a floor, and cameras 2 cm / 2 degrees off miss it."""
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+from test_splat_train import backproject, textured_scene
+
+from pwtf import schemas
+from pwtf.poses.export import write_ply
+from pwtf.splat.ply import read_ply
+from pwtf.splat.stage import SplatStageConfig, background_colour, main, split_holdout
+from pwtf.splat.train import SplatTrainConfig
+
+W, H, VIEWS = 80, 60, 24
+# held-out dB of the ci-like fit below: measured 20.3 (loaded 2-core machine, 3 held-out views);
+# the same fit on cameras perturbed by 2 cm / 2 degrees gets ~14.5
+PSNR_FLOOR = 18.0
+
+
+def _cfg(tmp_path) -> SplatStageConfig:
+    train = SplatTrainConfig(
+        iterations=200,
+        max_gaussians=3000,
+        reg_from_iter=100,
+        densify_from_iter=50,
+        densify_until_iter=150,
+        densify_every=50,
+        checkpoint_every=100,
+        progress=False,
+    )
+    return SplatStageConfig(train=train, train_width=W, eval_width=W, work_dir=str(tmp_path / "work"))
+
+
+def _perturb(c2w: np.ndarray, rng, shift_m=0.02, angle_deg=2.0) -> np.ndarray:
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    rot, _ = cv2.Rodrigues(axis * np.deg2rad(angle_deg))
+    step = rng.normal(size=3)
+    out = np.array(c2w, float)
+    out[:3, :3] = rot @ out[:3, :3]
+    out[:3, 3] += step / np.linalg.norm(step) * shift_m
+    return out
+
+
+def _write_poses(folder, imgs, K, c2ws, pts, cols):
+    (folder / "images").mkdir(parents=True)
+    frames = []
+    for i, (img, c2w) in enumerate(zip(imgs, c2ws)):
+        name = f"images/frame_{i:06d}.png"
+        cv2.imwrite(str(folder / name), cv2.cvtColor((img * 255).round().astype(np.uint8), cv2.COLOR_RGB2BGR))
+        frames.append(schemas.CameraFrame(file=name, c2w=np.asarray(c2w).tolist(), source_index=i))
+    cams = schemas.Cameras(width=W, height=H, K=np.asarray(K).tolist(), frames=frames, source="test")
+    schemas.save(folder / "cameras.json", cams)
+    write_ply(folder / "points.ply", pts, (cols * 255).round().astype(np.uint8))
+
+
+@pytest.fixture(scope="module")
+def posed(tmp_path_factory):
+    f = 55.0 * W / 64
+    imgs, depths, K, c2ws = textured_scene(W=W, H=H, n_views=VIEWS, f=f)
+    train, held = split_holdout(VIEWS, SplatStageConfig.holdout_fraction, SplatStageConfig.holdout_gap)
+    pts, cols = backproject(imgs[train], depths[train], K, c2ws[train], n_max=1200)
+    root = tmp_path_factory.mktemp("splat_stage")
+    _write_poses(root / "poses", imgs, K, c2ws, pts, cols)
+    rng = np.random.default_rng(3)
+    _write_poses(root / "poses_off", imgs, K, [_perturb(c, rng) for c in c2ws], pts, cols)
+    gt = root / "gt" / "frames"
+    gt.mkdir(parents=True)
+    for i in held:
+        d = depths[i].astype(np.float32)
+        np.savez(gt / f"{i:04d}.npz", rgb=imgs[i], depth=d, K=K, c2w=c2ws[i])
+    return root
+
+
+def test_stage_writes_outputs_and_clears_psnr_floor(posed, tmp_path):
+    out = tmp_path / "splat"
+    m = main(posed / "poses", out, _cfg(tmp_path), gt_dir=posed / "gt")
+    print({k: v for k, v in m.items() if k != "held_out_views"})
+    for name in ("gaussians.ply", "metrics.json", "preview.png"):
+        assert (out / name).is_file(), name
+    saved = json.loads((out / "metrics.json").read_text())
+    for key in ("psnr", "ssim", "num_gaussians", "fit_time_s", "peak_memory_mb"):
+        assert key in saved, key
+    g = read_ply(out / "gaussians.ply")
+    assert len(g) == saved["num_gaussians"] > 0
+    assert cv2.imread(str(out / "preview.png")) is not None
+    assert m["background"] == pytest.approx([1.0, 1.0, 1.0], abs=0.02)  # TinyRenderer's white sky
+    assert m["psnr"] > PSNR_FLOOR and m["ssim"] > 0.5
+    assert m["depth_error_mm_median"] < 10.0
+
+
+def test_perturbed_cameras_miss_the_floor(posed, tmp_path):
+    m = main(posed / "poses_off", tmp_path / "splat", _cfg(tmp_path))
+    print(f"held-out PSNR on cameras 2 cm / 2 deg off: {m['psnr']:.2f} dB")
+    assert m["psnr"] < PSNR_FLOOR - 1
+
+
+def test_background_colour():
+    imgs = np.zeros((2, 40, 50, 3), np.uint8)
+    imgs[:] = (200, 210, 220)
+    imgs[:, 10:35, 5:45] = (255, 0, 0)  # the scene in the middle, a few pixels touching the ring
+    imgs[:, 38:, 20:30] = (0, 255, 0)
+    assert background_colour(imgs) == pytest.approx((200 / 255, 210 / 255, 220 / 255))
+    assert background_colour(imgs, "black") == (0.0, 0.0, 0.0)
+    assert background_colour(imgs, "0.5,0.25,1") == (0.5, 0.25, 1.0)
+    with pytest.raises(Exception, match="background"):
+        background_colour(imgs, "grey")
