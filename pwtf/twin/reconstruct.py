@@ -30,6 +30,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import shutil
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -638,6 +639,8 @@ def main(
 
         if seg.renders:
             Image.fromarray(picture(seg, cfg.segment.preview_views)).save(tmp / "segmentation.png")
+        elif segmentation is not None and (Path(segmentation).parent / "segmentation.png").is_file():
+            shutil.copyfile(Path(segmentation).parent / "segmentation.png", tmp / "segmentation.png")
         schemas.save(tmp / "twin.json", twin, stage=STAGE)
         metrics = {
             "objects": len(built),

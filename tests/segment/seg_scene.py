@@ -184,3 +184,24 @@ def _inside(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
         o3c.Tensor(np.asarray(mesh.vertices, np.float32)), o3c.Tensor(np.asarray(mesh.faces, np.uint32))
     )
     return scene.compute_occupancy(o3c.Tensor(points.astype(np.float32))).numpy() > 0.5
+
+
+def cached_segmentation(tmp_path_factory, views: int = 30) -> dict:
+    """The cucumber_basket scene segmented once per session (ORACLE namer: the true object
+    positions stand in for a VLM's pointing) and written by the segment stage."""
+    key = ("segmentation", views)
+    if key not in _CACHE:
+        from pwtf.segment import SegmentConfig, segment
+        from pwtf.segment.naming import oracle_points
+        from pwtf.segment.stage import load_mesh, write_segmentation
+
+        scene = cached_scene(tmp_path_factory)
+        cfg = SegmentConfig(
+            movable=["cucumber"], targets=["basket"], points=oracle_points(scene["world_json"]), views=views
+        )
+        t0 = time.perf_counter()
+        seg = segment(load_mesh(scene["mesh"]), scene["instruction"], None, cfg)
+        seconds = time.perf_counter() - t0
+        out = write_segmentation(seg, tmp_path_factory.mktemp("segment") / "segment", cfg)
+        _CACHE[key] = {"seg": seg, "cfg": cfg, "seconds": seconds, "objects_json": out, "scene": scene}
+    return _CACHE[key]

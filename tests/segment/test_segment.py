@@ -1,7 +1,6 @@
 """Segmentation units on small synthetic meshes (fast) and on the cucumber_basket TSDF mesh."""
 
 import json
-import time
 
 import numpy as np
 import pytest
@@ -103,13 +102,9 @@ def test_empty_mesh_is_a_clear_error(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def cucumber_seg(cucumber_scene):
-    mesh = stage.load_mesh(cucumber_scene["mesh"])
-    pts = naming.oracle_points(cucumber_scene["world_json"])  # ORACLE namer (ground-truth positions)
-    cfg = SegmentConfig(movable=["cucumber"], targets=["basket"], points=pts, views=36)
-    t0 = time.perf_counter()
-    seg = segment(mesh, cucumber_scene["instruction"], None, cfg)
-    return seg, cfg, time.perf_counter() - t0
+def cucumber_seg(tmp_path_factory):
+    c = seg_scene.cached_segmentation(tmp_path_factory)
+    return c["seg"], c["cfg"], c["seconds"]
 
 
 def test_cucumber_and_basket_segmented(cucumber_seg, cucumber_scene):

@@ -30,11 +30,8 @@ def built(tmp_path_factory):
     root = tmp_path_factory.mktemp("recon")
     gauss, owner = seg_scene.surface_gaussians(scene["world_json"], ["cucumber", "basket"])
     write_ply(root / "gaussians.ply", gauss)
-    # ORACLE namer: the objects' true positions stand in for a VLM pointing at them.
-    seg = SegmentConfig(
-        movable=["cucumber"], targets=["basket"], points=oracle_points(scene["world_json"]), views=36
-    )
-    cfg = R.ReconstructConfig(segment=seg)
+    segmented = seg_scene.cached_segmentation(tmp_path_factory)  # ORACLE namer (true positions)
+    cfg = R.ReconstructConfig(segment=segmented["cfg"])
     t0 = time.perf_counter()
     twin_json = R.main(
         scene["mesh"],
@@ -46,6 +43,7 @@ def built(tmp_path_factory):
         cfg,
         scene="cucumber_basket_0",
         ground_truth_world=scene["world_json"],
+        segmentation=segmented["objects_json"],
     )
     seconds = time.perf_counter() - t0
     return {"twin_json": twin_json, "cfg": cfg, "owner": owner, "seconds": seconds, "root": root}
