@@ -42,3 +42,5 @@ def known_tasks() -> list[str]:
 from pwtf.tasks import cucumber_basket, press_spacebar  # noqa: E402,F401
 
 __all__ = ["Layout", "SceneState", "Task", "get_task", "known_tasks", "register_task"]
+from pwtf.tasks import clean_up  # noqa: E402,F401,I001
+from pwtf.tasks import water_plant  # noqa: E402,F401,I001

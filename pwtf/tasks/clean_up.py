@@ -1,0 +1,112 @@
+"""Clean up: "Wipe the tea with the sponge".
+
+The spill is a thin patch printed on the table (visual only, a static object plus a goal region);
+success is the sponge touching it: the sponge's footprint overlaps the spill and its bottom is
+down on the table (within a few millimetres; the sponge's contacts are compliant).
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from pwtf.schemas import Pose, Region, World
+from pwtf.synth import objects_more as O
+from pwtf.synth import world as W
+from pwtf.tasks import register_task
+from pwtf.tasks.base import Layout, Task
+from pwtf.tasks.more_common import carry_yaws, poses, reach, rot, yaw_of
+from pwtf.tasks.state import SceneState
+
+DOWN_TOL = 0.004
+"""The sponge's lowest corner at most this high above the table counts as down on it, metres."""
+
+
+@register_task
+class CleanUp(Task):
+    name = "clean_up"
+    instruction = "Wipe the tea with the sponge"
+
+    def build(self, rng, distractors, assets, keep_out=()) -> Layout:
+        sponge, s_info = O.make_sponge(assets, rng)
+        spill, info = O.make_spill(assets, rng)
+        extra = [W.make_distractor(assets, rng, i) for i in range(distractors)]
+        W.place(rng, [spill, sponge] + extra, keep_out=keep_out, margin=0.04)
+        c = spill.obj.pose.position
+        spill.obj.pose = Pose([c[0], c[1], 0.0001], spill.obj.pose.quaternion)
+        s = sponge.obj.pose.position
+        goal = {
+            "type": "touch_region",
+            "object": "sponge",
+            "region": "spill",
+            "spill_center": [c[0], c[1]],
+            "spill_radius": info["radius"],
+            "sponge_half_extents": s_info["half_extents"],
+            "start_distance_xy": float(np.hypot(s[0] - c[0], s[1] - c[1])),
+        }
+        r = info["radius_max"]
+        region = Region("spill", [c[0], c[1], 0.0002], [r, r, 0.0002])
+        return Layout([spill.obj, sponge.obj] + [d.obj for d in extra], [region], goal)
+
+    @staticmethod
+    def _measure(state: SceneState, goal: dict) -> tuple[float, float]:
+        """(gap between the sponge's footprint and the spill centre minus its radius, lowest z)."""
+        s = state.objects[goal["object"]]
+        hx, hy, hz = goal["sponge_half_extents"]
+        R = rot(s.quaternion)
+        pos = np.asarray(s.position)
+        corners = [
+            pos + R @ [sx * hx, sy * hy, hz + sz * hz] for sx, sy, sz in itertools.product((-1, 1), repeat=3)
+        ]
+        low = min(c[2] for c in corners)
+        local = R.T @ (np.r_[goal["spill_center"], 0.0] - pos)
+        dx, dy = max(abs(local[0]) - hx, 0.0), max(abs(local[1]) - hy, 0.0)
+        return float(np.hypot(dx, dy) - goal["spill_radius"]), float(low)
+
+    def success(self, state: SceneState, goal: dict) -> bool:
+        gap, low = self._measure(state, goal)
+        return gap < 0.0 and low < DOWN_TOL
+
+    def progress(self, state: SceneState, goal: dict) -> float:
+        """0.2 reach the sponge, 0.6 carry it over the spill, 0.2 lower it onto the spill."""
+        if self.success(state, goal):
+            return 1.0
+        s = np.asarray(state.objects[goal["object"]].position)
+        c = np.asarray(goal["spill_center"])
+        d0 = max(goal["start_distance_xy"], 1e-6)
+        carried = float(np.clip(1.0 - np.hypot(*(s[:2] - c)) / d0, 0.0, 1.0))
+        gap, low = self._measure(state, goal)
+        lowered = float(gap < 0.0) * float(np.clip(1.0 - (low - DOWN_TOL) / 0.1, 0.0, 1.0))
+        score = 0.2 * max(reach(state, s), carried) + 0.6 * carried + 0.2 * lowered
+        return float(np.clip(score, 0.0, 0.95))
+
+    def scripted_solution(self, world: World, state: SceneState | None = None) -> list:
+        """Grasp the sponge across its width, set it down on the spill and wipe (ends pressing)."""
+        from pwtf.sim.robot import Waypoint, down_quat
+
+        goal = world.goal
+        (sx, sy, sz), squat = poses(world, state)[goal["object"]]
+        hz = goal["sponge_half_extents"][2]
+        cx, cy = goal["spill_center"]
+        axis = yaw_of(squat)
+        g0, g1 = carry_yaws(axis, axis, world)
+        gz = max(sz + hz, 0.016)
+        above = hz * 2 + 0.08
+        press = gz - sz - 0.004  # sponge bottom 4 mm into its foam
+        d = 0.02 * np.array([np.cos(axis), np.sin(axis)])
+        o = down_quat(g1)
+        return [
+            Waypoint("open"),
+            Waypoint("move", (sx, sy, gz + 0.10), down_quat(g0)),
+            Waypoint("move", (sx, sy, gz), down_quat(g0), speed=0.06),
+            Waypoint("close", force=20.0, steps=90),
+            Waypoint("move", (sx, sy, above), down_quat(g0), speed=0.1),
+            Waypoint("move", (cx, cy, above), o, speed=0.15),
+            Waypoint("move", (cx, cy, press + 0.01), o, speed=0.06),
+            Waypoint("move", (cx, cy, press), o, speed=0.02),
+            Waypoint("move", (cx + d[0], cy + d[1], press), o, speed=0.04),
+            Waypoint("move", (cx - d[0], cy - d[1], press), o, speed=0.04),
+            Waypoint("move", (cx, cy, press), o, speed=0.04),
+            Waypoint("wait", steps=30),
+        ]

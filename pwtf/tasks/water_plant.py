@@ -1,0 +1,104 @@
+"""Water plant: "Water the plant with the cup".
+
+Success: the cup's mouth is over the pot (inside the rim's circle, above the rim) and the cup is
+tilted beyond :data:`TILT` from upright, as if pouring.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pybullet as p
+
+from pwtf.schemas import World
+from pwtf.synth import objects_more as O
+from pwtf.synth import world as W
+from pwtf.tasks import register_task
+from pwtf.tasks.base import Layout, Task
+from pwtf.tasks.more_common import home_yaw, point, poses, reach, rot
+from pwtf.tasks.state import SceneState
+
+TILT = math.radians(45.0)
+"""Tilt from upright that counts as pouring."""
+
+
+@register_task
+class WaterPlant(Task):
+    name = "water_plant"
+    instruction = "Water the plant with the cup"
+
+    def build(self, rng, distractors, assets, keep_out=()) -> Layout:
+        cup, c_info = O.make_cup(assets, rng)
+        pot, p_info = O.make_pot(assets, rng)
+        extra = [W.make_distractor(assets, rng, i) for i in range(distractors)]
+        W.place(rng, [pot, cup] + extra, keep_out=keep_out, margin=0.05)
+        c, b = cup.obj.pose.position, pot.obj.pose.position
+        goal = {
+            "type": "pour_over",
+            "object": "cup",
+            "target": "plant_pot",
+            "cup_height": c_info["height"],
+            "cup_radius": c_info["radius"],
+            **p_info,
+            "tilt_threshold": TILT,
+            "start_distance_xy": float(np.hypot(c[0] - b[0], c[1] - b[1])),
+            "start_height": float(c[2]),
+        }
+        return Layout([pot.obj, cup.obj] + [d.obj for d in extra], [], goal)
+
+    @staticmethod
+    def measure(state: SceneState, goal: dict) -> tuple[float, float, float]:
+        """(mouth's horizontal distance from the pot axis, mouth height above the rim, tilt)."""
+        cup, pot = state.objects[goal["object"]], state.objects[goal["target"]]
+        mouth = point(cup.position, cup.quaternion, [0, 0, goal["cup_height"]])
+        axis = rot(cup.quaternion)[:, 2]
+        tilt = math.acos(float(np.clip(axis[2], -1.0, 1.0)))
+        rim = point(pot.position, pot.quaternion, [0, 0, goal["rim_z"]])
+        return float(np.hypot(*(mouth[:2] - rim[:2]))), float(mouth[2] - rim[2]), tilt
+
+    def success(self, state: SceneState, goal: dict) -> bool:
+        d, h, tilt = self.measure(state, goal)
+        return d < goal["rim_radius"] and h > 0.0 and tilt > goal["tilt_threshold"]
+
+    def progress(self, state: SceneState, goal: dict) -> float:
+        """0.15 reach the cup, 0.15 lift it, 0.4 carry it over the pot, 0.3 tilt it while there."""
+        if self.success(state, goal):
+            return 1.0
+        d, h, tilt = self.measure(state, goal)
+        cup = state.objects[goal["object"]]
+        d0 = max(goal["start_distance_xy"], 1e-6)
+        carried = float(np.clip(1.0 - d / d0, 0.0, 1.0))
+        lifted = float(cup.position[2] > goal["start_height"] + 0.02)
+        over = float(d < goal["rim_radius"] and h > 0.0)
+        tilted = over * float(np.clip(tilt / goal["tilt_threshold"], 0.0, 1.0))
+        score = 0.15 * max(reach(state, cup.position), lifted) + 0.15 * lifted + 0.4 * carried + 0.3 * tilted
+        return float(np.clip(score, 0.0, 0.95))
+
+    def scripted_solution(self, world: World, state: SceneState | None = None) -> list:
+        """Grasp the cup from above near its rim, carry it over the pot, tip it over (ends tipped)."""
+        from pwtf.sim.robot import Waypoint, down_quat
+
+        goal = world.goal
+        pz = poses(world, state)
+        (cx, cy, cz), _ = pz[goal["object"]]
+        (px, py, pzz), _ = pz[goal["target"]]
+        h = goal["cup_height"]
+        yaw = home_yaw(world)
+        o = down_quat(yaw)
+        gz = cz + h - 0.02
+        carry = pzz + goal["rim_z"] + 0.05 + (h - 0.02)
+        # Tip about the horizontal axis across the finger axis: the pads clamp the cup in that turn.
+        axis = [math.cos(yaw), math.sin(yaw), 0.0]
+        tip = p.multiplyTransforms([0, 0, 0], p.getQuaternionFromAxisAngle(axis, 1.2), [0, 0, 0], o)[1]
+        # The mouth sits 2 cm below the grasp point: put the grasp point over the pot's axis.
+        return [
+            Waypoint("open"),
+            Waypoint("move", (cx, cy, gz + 0.10), o),
+            Waypoint("move", (cx, cy, gz), o, speed=0.06),
+            Waypoint("close", force=40.0, steps=90),
+            Waypoint("move", (cx, cy, carry), o, speed=0.1),
+            Waypoint("move", (px, py, carry), o, speed=0.15),
+            Waypoint("move", (px, py, carry), tip, speed=0.1),
+            Waypoint("wait", steps=60),
+        ]

@@ -1,0 +1,80 @@
+"""Clean up: five seeded worlds, the criterion and its near misses, a scripted Franka."""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as p
+import pytest
+from more_helpers import SEEDS, check_false_at_start, check_settled, load, make_worlds, run_scripted
+
+from pwtf.synth import world as W
+from pwtf.tasks import get_task
+from pwtf.tasks.state import capture
+
+TASK = "clean_up"
+
+
+@pytest.fixture(scope="module")
+def worlds(tmp_path_factory):
+    return make_worlds(TASK, tmp_path_factory)
+
+
+@pytest.fixture
+def client():
+    cid = W.new_client()
+    yield cid
+    p.disconnect(cid)
+
+
+def test_instruction_and_spill_in_world_json(worlds):
+    from pwtf import schemas
+
+    assert get_task(TASK).instruction == "Wipe the tea with the sponge"
+    world = schemas.load(worlds[0][0] / "world.json", schemas.World)
+    spill = next(o for o in world.objects if o.name == "spill")
+    assert spill.kind == "static" and [r.name for r in world.regions] == ["spill"]
+
+
+def test_worlds_settle(worlds, client):
+    check_settled(worlds, client)
+
+
+def test_criterion_false_at_start(worlds, client):
+    check_false_at_start(TASK, worlds, client)
+
+
+def _put(lw, xy, z, yaw=0.0):
+    p.resetBasePositionAndOrientation(
+        lw.bodies["sponge"], [xy[0], xy[1], z], W.yaw_quat(yaw), physicsClientId=lw.client
+    )
+
+
+def test_near_misses(worlds, client):
+    t = get_task(TASK)
+    lw = load(worlds, 1, client)
+    g = lw.world.goal
+    c = np.asarray(g["spill_center"])
+    hx, hy, _ = g["sponge_half_extents"]
+    # On the table, its edge 1 cm beside the spill's inscribed circle: no contact.
+    _put(lw, c + [g["spill_radius"] + hx + 0.01, 0.0], 0.001)
+    lw.step(60)
+    assert not t.success(capture(lw), g)
+    # Hovering 2 cm above the middle of the spill.
+    _put(lw, c, 0.02)
+    assert not t.success(capture(lw), g)
+    # Down on the spill: success, and progress is full.
+    _put(lw, c + [0.01, 0.0], 0.001, yaw=0.4)
+    lw.step(60)
+    st = capture(lw)
+    assert t.success(st, g) and t.progress(st, g) == 1.0
+
+
+def test_scripted_franka_one_seed(worlds, client):
+    assert run_scripted(TASK, worlds, [0], client) == [True]
+
+
+@pytest.mark.slow
+def test_scripted_franka_five_seeds(worlds, client):
+    wins = run_scripted(TASK, worlds, SEEDS, client)
+    print("clean_up scripted", wins)
+    assert sum(wins) >= 4, wins

@@ -1,0 +1,81 @@
+"""Water plant: five seeded worlds, the criterion and its near misses, a scripted Franka."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pybullet as p
+import pytest
+from more_helpers import SEEDS, check_false_at_start, check_settled, load, make_worlds, run_scripted
+
+from pwtf.synth import world as W
+from pwtf.tasks import get_task
+from pwtf.tasks.state import capture
+
+TASK = "water_plant"
+
+
+@pytest.fixture(scope="module")
+def worlds(tmp_path_factory):
+    return make_worlds(TASK, tmp_path_factory)
+
+
+@pytest.fixture
+def client():
+    cid = W.new_client()
+    yield cid
+    p.disconnect(cid)
+
+
+def test_instruction():
+    assert get_task(TASK).instruction == "Water the plant with the cup"
+
+
+def test_worlds_settle(worlds, client):
+    check_settled(worlds, client)
+
+
+def test_criterion_false_at_start(worlds, client):
+    check_false_at_start(TASK, worlds, client)
+
+
+def _hold_cup(lw, xy, z, tilt):
+    """Cup with its mouth at (xy, z), tilted by ``tilt`` about the x axis."""
+    g = lw.world.goal
+    q = p.getQuaternionFromAxisAngle([1, 0, 0], tilt)
+    R = np.array(p.getMatrixFromQuaternion(q)).reshape(3, 3)
+    base = np.array([xy[0], xy[1], z]) - R @ [0, 0, g["cup_height"]]
+    p.resetBasePositionAndOrientation(lw.bodies["cup"], base.tolist(), q, physicsClientId=lw.client)
+
+
+def test_near_misses(worlds, client):
+    t = get_task(TASK)
+    lw = load(worlds, 2, client)
+    g = lw.world.goal
+    pot = np.asarray(capture(lw).objects["plant_pot"].position)
+    top = pot[2] + g["rim_z"]
+    # Upright over the pot: held there, not poured.
+    _hold_cup(lw, pot[:2], top + 0.05, 0.0)
+    assert not t.success(capture(lw), g)
+    # Poured just tilted enough... but 2 cm outside the rim's circle.
+    _hold_cup(lw, pot[:2] + [0.0, g["rim_radius"] + 0.02], top + 0.05, math.radians(70))
+    assert not t.success(capture(lw), g)
+    # Over the pot, tilted 40 degrees: short of the threshold.
+    _hold_cup(lw, pot[:2], top + 0.05, math.radians(40))
+    assert not t.success(capture(lw), g)
+    # Over the pot, tilted 70 degrees: watering.
+    _hold_cup(lw, pot[:2] + [0.01, 0.0], top + 0.05, math.radians(70))
+    st = capture(lw)
+    assert t.success(st, g) and t.progress(st, g) == 1.0
+
+
+def test_scripted_franka_one_seed(worlds, client):
+    assert run_scripted(TASK, worlds, [0], client) == [True]
+
+
+@pytest.mark.slow
+def test_scripted_franka_five_seeds(worlds, client):
+    wins = run_scripted(TASK, worlds, SEEDS, client)
+    print("water_plant scripted", wins)
+    assert sum(wins) >= 4, wins
