@@ -17,6 +17,7 @@ through per-pixel face ids) with components that run without a GPU:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,7 +33,8 @@ from pwtf.segment.render import Render
 class Mask:
     view: int
     kind: str
-    """'geometry' (above the table) or 'color' (flat, on the table)."""
+    """'geometry' (above the table; parts joined above the table are merged later), 'color' (flat,
+    on the table) or 'object' (a whole object from a 2-D segmenter: never merged)."""
     pixels: np.ndarray
     """(H, W) bool."""
     faces: np.ndarray
@@ -78,6 +80,11 @@ class Candidate:
             "area_m2": float(self.area),
             "best_view": int(self.best_view),
         }
+
+
+MaskProposer = Callable[[Render, "MeshInfo", SegmentConfig, int], list[Mask]]
+"""(render, mesh info, config, view index) -> masks of that view: the seam for stronger 2-D
+segmenters (SAM2 tracking Molmo's points, as in the paper): return kind 'object' masks."""
 
 
 class MeshInfo:
@@ -322,7 +329,7 @@ def candidates_from_labels(
         centroid = (mesh.triangles_center[faces] * w).sum(0) / max(w.sum(), 1e-12)
         out.append(Candidate(-1, kind, faces, verts, centroid, np.stack([pts.min(0), pts.max(0)]), area))
     colour = sorted([c for c in out if c.kind == "color"], key=lambda c: -c.area)[: cfg.max_color_candidates]
-    geo = sorted([c for c in out if c.kind == "geometry"], key=lambda c: -c.area)
+    geo = sorted([c for c in out if c.kind != "color"], key=lambda c: -c.area)
     out = geo + colour
     lookup = np.zeros(len(flabels) + 1, np.int64)
     for i, c in enumerate(out):

@@ -185,8 +185,22 @@ def front_image(renderer: MeshRenderer, renders: list[Render], cameras, cfg: Seg
     return renders[min(1, len(renders) - 1)].rgb
 
 
-def find_candidates(mesh: trimesh.Trimesh, cfg: SegmentConfig, path=None):
-    """Table plane, object candidates (unnamed), the orbit renders, the renderer and timings."""
+def default_proposers(cfg: SegmentConfig) -> list[proposals.MaskProposer]:
+    """Geometry above the table, plus flat colour regions when ``cfg.color_regions``."""
+    return [proposals.geometry_masks] + ([proposals.color_masks] if cfg.color_regions else [])
+
+
+def find_candidates(
+    mesh: trimesh.Trimesh,
+    cfg: SegmentConfig,
+    path=None,
+    proposers: list[proposals.MaskProposer] | None = None,
+):
+    """Table plane, object candidates (unnamed), the orbit renders, the renderer and timings.
+
+    ``proposers`` make the 2-D masks of each view (default :func:`default_proposers`); a 2-D
+    segmenter (SAM2-like) is one more proposer whose masks have kind ``'object'``."""
+    proposers = default_proposers(cfg) if proposers is None else proposers
     t = {}
     t0 = time.perf_counter()
     plane = fit_plane(
@@ -202,10 +216,7 @@ def find_candidates(mesh: trimesh.Trimesh, cfg: SegmentConfig, path=None):
     t0 = time.perf_counter()
     masks = []
     for i, r in enumerate(renders):
-        m = proposals.geometry_masks(r, info, cfg, i)
-        if cfg.color_regions:
-            m += proposals.color_masks(r, info, cfg, i)
-        masks.append(m)
+        masks.append([m for propose in proposers for m in propose(r, info, cfg, i)])
     tracks = proposals.track_masks(masks, len(mesh.faces), cfg)
     kinds = [tr.kind for tr in tracks]
     vlabels = proposals.vote(renders, tracks, info, cfg)
@@ -223,16 +234,17 @@ def segment(
     cfg: SegmentConfig | None = None,
     cameras: schemas.Cameras | None = None,
     path=None,
+    proposers: list[proposals.MaskProposer] | None = None,
 ) -> Segmentation:
     """Find, label and name the task's objects in ``mesh`` (see the module docstring of
-    :mod:`pwtf.segment.proposals` for the steps)."""
+    :mod:`pwtf.segment.proposals` for the steps; ``proposers`` as in :func:`find_candidates`)."""
     cfg = cfg or SegmentConfig()
     try:
         cfg.validate()
     except ValueError as exc:
         raise StageError(STAGE, str(exc), None, "fix the segment config") from exc
     check_mesh(mesh, path)
-    plane, candidates, renders, renderer, t = find_candidates(mesh, cfg, path)
+    plane, candidates, renders, renderer, t = find_candidates(mesh, cfg, path, proposers)
     t0 = time.perf_counter()
     movable, targets = naming.object_names(
         instruction, critic, front_image(renderer, renders, cameras, cfg), cfg

@@ -179,3 +179,20 @@ def test_segmentation_round_trip(cucumber_seg, tmp_path):
     assert np.array_equal(back.face_labels, seg.face_labels)
     with pytest.raises(StageError, match="labels are for a mesh"):
         stage.load_segmentation(out, seg_scene.flat_scene())
+
+
+def test_a_2d_segmenter_plugs_in_as_a_proposer():
+    """A stand-in for SAM2: whole-object masks from the rendered colours (the blue box)."""
+    from pwtf.segment import proposals
+
+    def blue_things(render, info, cfg, view):
+        rgb = render.rgb.astype(int)
+        m = (render.face >= 0) & (rgb[..., 2] > rgb[..., 0] + 60)
+        return [proposals.Mask(view, "object", m, np.unique(render.face[m]))] if m.sum() > 20 else []
+
+    mesh = seg_scene.flat_scene()
+    cfg = SegmentConfig(movable=["box"], points={"box": [0.12, -0.06, 0.06]}, **FAST)
+    seg = segment(mesh, "move the box", None, cfg, proposers=[blue_things])
+    assert [c.kind for c in seg.candidates] == ["object"]
+    lo, hi = seg.object_mesh(0).bounds
+    assert np.allclose(hi, [0.15, -0.03, 0.06], atol=0.006)
