@@ -207,7 +207,9 @@ class Franka:
         dist = float(np.linalg.norm(target - start_pos))
         angle = 2 * math.acos(min(1.0, abs(float(np.dot(start_quat, quat)))))
         n = max(1, int(math.ceil(max(dist / 0.01, angle / 0.05))))
-        steps = max(2, int(round(min(dist, 0.01 * n) / n / max(speed, 1e-3) * 240)))
+        # Steps per segment from the linear speed, or 1 rad/s for wrist turns, whichever is slower.
+        seconds = max(dist / max(speed, 1e-3), angle / 1.0) / n
+        steps = max(2, int(round(seconds * 240)))
         q_prev = self.arm_q()
         for k in range(1, n + 1):
             t = k / n

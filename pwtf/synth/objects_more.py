@@ -222,7 +222,7 @@ def make_stick(
     head.apply_translation([length / 2 - r_b, 0, 0])
     mesh = trimesh.util.concatenate([handle, head])
     # Base frame: the handle's axis at the middle; the handle rests flat on the table.
-    z = r_h / math.cos(math.pi / 8)
+    z = r_h * math.cos(math.pi / 8)  # the octagon's apothem
     tex = make_texture(rng, 512, base_rgb=rng.uniform([0.55, 0.4, 0.2], [0.75, 0.55, 0.35]), spread=0.3)
     wo = _object(
         assets,
@@ -239,8 +239,27 @@ def make_stick(
         "head_radius": r_b,
         "grasp_offset": [-length / 2 + 0.08, 0.0, 0.0],
         "handle_half_height": z,
+        "length": length,
     }
     return Placed(wo, radius=length / 2, z=max(z, r_b)), info
+
+
+def rest_stick(stick: Placed, info: dict) -> None:
+    """After :func:`pwtf.synth.world.place`: pitch the stick so the head and the handle's end both
+    rest on the table (the head is thicker than the handle), 1 mm above it."""
+    import pybullet as p
+
+    a, r_b, L = info["handle_half_height"], info["head_radius"], info["length"]
+    x_h = info["head_offset"][0]
+    theta = math.atan2(r_b - a, x_h + L / 2)
+    pitch = p.getQuaternionFromAxisAngle([0, 1, 0], -theta)
+    quat = p.multiplyTransforms([0, 0, 0], stick.obj.pose.quaternion, [0, 0, 0], pitch)[1]
+    R = np.array(p.getMatrixFromQuaternion(quat)).reshape(3, 3)
+    tail = R @ [-L / 2, 0.0, -a]
+    head = R @ [x_h, 0.0, 0.0] - [0.0, 0.0, r_b]
+    z = 0.001 - min(tail[2], head[2])
+    x, y, _ = stick.obj.pose.position
+    stick.obj.pose = Pose([x, y, float(z)], [float(v) for v in quat])
 
 
 def make_drum(assets: AssetWriter, rng: np.random.Generator, name: str = "drum") -> tuple[Placed, dict]:

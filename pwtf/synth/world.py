@@ -333,12 +333,32 @@ def place(
     region=WORKSPACE,
     keep_out=(),
     margin: float = 0.015,
-    tries: int = 2000,
+    tries: int = 300,
+    restarts: int = 100,
 ) -> None:
     """Rejection-sample non-overlapping poses (circles in the table plane) inside ``region``.
 
-    ``keep_out`` holds (x_min, x_max, y_min, y_max) rectangles to avoid (the board).
+    ``keep_out`` holds (x_min, x_max, y_min, y_max) rectangles to avoid (the board). When an item
+    finds no room, the whole layout starts again: an early item can block every later spot.
     """
+    for _ in range(restarts):
+        spots = _try_place(rng, items, region, keep_out, margin, tries)
+        if spots is not None:
+            break
+    else:
+        raise StageError(
+            "scan",
+            f"could not place {[it.obj.name for it in items]} without overlap",
+            None,
+            "use fewer distractors or a larger workspace",
+        )
+    for it, (x, y) in zip(items, spots):
+        yaw = rng.uniform(*it.yaw_range)
+        # 1 mm above the table so nothing starts in contact; settle() lets it drop.
+        it.obj.pose = Pose([float(x), float(y), it.z + 0.001], yaw_quat(yaw))
+
+
+def _try_place(rng, items, region, keep_out, margin, tries):
     x0, x1, y0, y1 = region
     done: list[tuple[float, float, float]] = []
     for it in items:
@@ -354,16 +374,9 @@ def place(
                 continue
             break
         else:
-            raise StageError(
-                "scan",
-                f"could not place '{it.obj.name}' without overlap",
-                None,
-                "use fewer distractors or a larger workspace",
-            )
+            return None
         done.append((x, y, it.radius))
-        yaw = rng.uniform(*it.yaw_range)
-        # 1 mm above the table so nothing starts in contact; settle() lets it drop.
-        it.obj.pose = Pose([float(x), float(y), it.z + 0.001], yaw_quat(yaw))
+    return [(x, y) for x, y, _ in done]
 
 
 # ----------------------------------------------------------------------------- loading

@@ -44,3 +44,4 @@ from pwtf.tasks import cucumber_basket, press_spacebar  # noqa: E402,F401
 __all__ = ["Layout", "SceneState", "Task", "get_task", "known_tasks", "register_task"]
 from pwtf.tasks import clean_up  # noqa: E402,F401,I001
 from pwtf.tasks import water_plant  # noqa: E402,F401,I001
+from pwtf.tasks import play_drum  # noqa: E402,F401,I001

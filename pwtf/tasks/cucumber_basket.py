@@ -107,7 +107,9 @@ class CucumberBasket(Task):
         gz = max(cz, 0.018)
         bx, by, bz = b_pos
         rim = bz + goal["rim_z"]
-        place_yaw = _grasp_yaw(_yaw(b_quat), world)  # cucumber along the basket's long side
+        # Cucumber along the basket's long side, turning the wrist as little as possible while
+        # holding (a half turn with the cucumber in hand can wedge it between the fingers).
+        place_yaw = _nearest_turn(_yaw(b_quat), yaw)
         return [
             Waypoint("open"),
             Waypoint("move", (cx, cy, gz + 0.12), grasp),
@@ -134,3 +136,8 @@ def _grasp_yaw(axis_yaw: float, world: World) -> float:
         key=lambda y: abs(math.remainder(y - home, 2 * math.pi)),
     )
     return math.remainder(best, 2 * math.pi)
+
+
+def _nearest_turn(axis_yaw: float, yaw: float) -> float:
+    """The yaw equivalent to ``axis_yaw`` modulo pi that is closest to ``yaw``."""
+    return min((axis_yaw + k * math.pi for k in range(-3, 4)), key=lambda y: abs(y - yaw))

@@ -1,0 +1,81 @@
+"""Play drum: "Hit the drum with the drum stick".
+
+Success: the stick is held by the robot and touches the drum, with its head down on the
+membrane (inside the membrane's circle, at its height). A stick lying against the drum, or one
+touching only the shell or rim, does not count.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from pwtf.schemas import Pose, World
+from pwtf.synth import objects_more as O
+from pwtf.synth import world as W
+from pwtf.tasks import register_task
+from pwtf.tasks.base import Layout, Task
+from pwtf.tasks.more_common import head_point, held, point, poses, reach, strike
+from pwtf.tasks.state import SceneState
+
+ON_TOL = 0.005
+"""Head bottom at most this far above the membrane counts as on it, metres."""
+
+
+@register_task
+class PlayDrum(Task):
+    name = "play_drum"
+    instruction = "Hit the drum with the drum stick"
+
+    def build(self, rng, distractors, assets, keep_out=()) -> Layout:
+        stick, s_info = O.make_stick(assets, rng)
+        drum, d_info = O.make_drum(assets, rng)
+        extra = [W.make_distractor(assets, rng, i) for i in range(distractors)]
+        W.place(rng, [drum, stick] + extra, keep_out=keep_out, margin=0.04)
+        O.rest_stick(stick, s_info)
+        x, y, _ = drum.obj.pose.position
+        drum.obj.pose = Pose([x, y, 0.0], drum.obj.pose.quaternion)
+        goal = {"type": "tool_contact", "stick": "drum_stick", "target": "drum", **s_info, **d_info}
+        head = point(stick.obj.pose.position, stick.obj.pose.quaternion, s_info["head_offset"])
+        goal["start_distance_xy"] = float(np.hypot(head[0] - x, head[1] - y))
+        return Layout([drum.obj, stick.obj] + [d.obj for d in extra], [], goal)
+
+    @staticmethod
+    def measure(state: SceneState, goal: dict) -> tuple[float, float]:
+        """(head centre's horizontal distance from the drum axis, head bottom above the membrane)."""
+        head = head_point(state, goal)
+        drum = state.objects[goal["target"]]
+        top = point(drum.position, drum.quaternion, [0, 0, goal["membrane_z"]])
+        return float(np.hypot(*(head[:2] - top[:2]))), float(head[2] - goal["head_radius"] - top[2])
+
+    def success(self, state: SceneState, goal: dict) -> bool:
+        d, h = self.measure(state, goal)
+        return bool(
+            held(state, goal["stick"])
+            and state.touching(goal["stick"], goal["target"])
+            and d < goal["membrane_radius"]
+            and h < ON_TOL
+        )
+
+    def progress(self, state: SceneState, goal: dict) -> float:
+        """0.2 reach the stick, 0.2 hold it, 0.4 bring the head over the drum, 0.2 lower it there."""
+        if self.success(state, goal):
+            return 1.0
+        d, h = self.measure(state, goal)
+        s = state.objects[goal["stick"]].position
+        hold = float(held(state, goal["stick"]))
+        over = float(np.clip(1.0 - d / max(goal["start_distance_xy"], 1e-6), 0.0, 1.0))
+        low = hold * float(d < goal["membrane_radius"]) * float(np.clip(1.0 - h / 0.1, 0.0, 1.0))
+        score = 0.2 * max(reach(state, s), hold) + 0.2 * hold + 0.4 * hold * over + 0.2 * low
+        return float(np.clip(score, 0.0, 0.95))
+
+    def scripted_solution(self, world: World, state: SceneState | None = None) -> list:
+        goal = world.goal
+        pz = poses(world, state)
+        (dx, dy, dz), _ = pz[goal["target"]]
+        bx, by, _ = world.robot.base_pose.position
+        top = dz + goal["membrane_z"]
+        target = (dx, dy, top + goal["head_radius"] - 0.004)
+        # Head pointing away from the robot: the hand stays between the robot and the drum.
+        return strike(world, state, target, math.atan2(dy - by, dx - bx), top + 0.06)
