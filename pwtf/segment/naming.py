@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -24,12 +25,19 @@ from pwtf.segment.render import MeshRenderer, Render
 STAGE = "segment"
 
 
+def slug(name: str) -> str:
+    """A file-safe form of an object name ('green cucumber' -> 'green_cucumber')."""
+    out = re.sub(r"[^A-Za-z0-9_.-]+", "_", name.strip()).strip("._")
+    return out or "object"
+
+
 def object_names(
     instruction: str, critic, front: np.ndarray, cfg: SegmentConfig
 ) -> tuple[list[str], list[str]]:
     """(movable, targets) from the config, else from the critic."""
     if cfg.movable:
-        return list(cfg.movable), [t for t in cfg.targets if t not in cfg.movable]
+        movable = list(dict.fromkeys(cfg.movable))
+        return movable, list(dict.fromkeys(t for t in cfg.targets if t not in movable))
     if critic is None:
         raise StageError(
             STAGE,
@@ -38,8 +46,8 @@ def object_names(
             "set segment.movable (and segment.targets) or configure a critic",
         )
     ans = critic.list_movable_objects(instruction, front)
-    movable = [n.strip() for n in ans.movable if n.strip()]
-    targets = [n.strip() for n in ans.targets if n.strip() and n.strip() not in movable]
+    movable = list(dict.fromkeys(n.strip() for n in ans.movable if n.strip()))
+    targets = list(dict.fromkeys(n.strip() for n in ans.targets if n.strip() and n.strip() not in movable))
     return movable, targets
 
 

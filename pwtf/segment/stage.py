@@ -302,14 +302,14 @@ def write_segmentation(
         (tmp / "objects").mkdir(parents=True)
         objs = []
         for k, c in enumerate(seg.objects):
-            seg.object_mesh(k).export(tmp / "objects" / f"{c.name}.ply")
+            seg.object_mesh(k).export(tmp / "objects" / f"{naming.slug(c.name)}.ply")
             objs.append(
                 {
                     "name": c.name,
                     "role": c.role,
                     "candidate": c.index,
                     "label": k + 1,
-                    "mesh": f"objects/{c.name}.ply",
+                    "mesh": f"objects/{naming.slug(c.name)}.ply",
                     "naming": seg.naming.get(c.name, {}),
                     **{k2: v for k2, v in c.summary().items() if k2 not in ("name", "role", "index")},
                 }

@@ -45,6 +45,7 @@ from pwtf.io import StageError, atomic_path, write_json
 from pwtf.schemas import Pose, RobotSpec, Twin, TwinObject
 from pwtf.segment import SegmentConfig, segment
 from pwtf.segment.metrics import true_surface
+from pwtf.segment.naming import slug
 from pwtf.segment.plane import Plane
 from pwtf.segment.stage import STAGE as SEG_STAGE
 from pwtf.segment.stage import Segmentation, load_mesh, picture
@@ -466,7 +467,7 @@ def build_twin(
                 "check the segmentation picture; the object may be flat or barely seen",
             )
         com = solid.centroid
-        d = out_dir / "objects" / c.name
+        d = out_dir / "objects" / slug(c.name)
         d.mkdir(parents=True)
         local = solid.mesh.copy()
         local.apply_translation(-com)
@@ -486,7 +487,7 @@ def build_twin(
             )
             + mass * solid.voxel**2 / 6
         )
-        (d / f"{c.name}.urdf").write_text(object_urdf(c.name, mass, inertia, _rgba(surface)))
+        (d / f"{slug(c.name)}.urdf").write_text(object_urdf(slug(c.name), mass, inertia, _rgba(surface)))
         hv = obj_vertices(d / "collision.obj") + com
         lift = max(0.0, cfg.clearance_m - float(seg.plane.height(hv).min())) if len(hv) else cfg.clearance_m
         pose = Pose([float(x) for x in com + lift * seg.plane.normal], [0.0, 0.0, 0.0, 1.0])
@@ -536,7 +537,7 @@ def build_twin(
                 means=g.means - torch.as_tensor(b.com, dtype=g.means.dtype),
                 object_id=torch.full((len(sel),), k + 1, dtype=torch.int64),
             )
-            rel = f"objects/{b.name}/gaussians.ply"
+            rel = f"objects/{slug(b.name)}/gaussians.ply"
             write_ply(out_dir / rel, g)
             gaussian_paths[b.name] = rel
             stats["objects"][b.name]["gaussians"] = int(len(sel))
@@ -552,7 +553,7 @@ def build_twin(
         TwinObject(
             name=b.name,
             role=b.role,
-            urdf=f"objects/{b.name}/{b.name}.urdf",
+            urdf=f"objects/{slug(b.name)}/{slug(b.name)}.urdf",
             pose=b.pose,
             movable=True,
             mass=b.mass,

@@ -145,17 +145,18 @@ def test_twin_from_a_written_segmentation(tmp_path):
     mesh_path = tmp_path / "scene.ply"
     seg_scene.flat_scene(spill=False).export(mesh_path)
     seg_cfg = SegmentConfig(
-        movable=["box"], points={"box": [0.12, -0.06, 0.06]}, views=24, width=160, height=120
+        movable=["blue box"], points={"blue box": [0.12, -0.06, 0.06]}, views=24, width=160, height=120
     )
     objects_json = seg_stage.main(mesh_path, None, "move the box", None, tmp_path / "segment", seg_cfg)
     cfg = R.ReconstructConfig(segment=seg_cfg, decomposition="hull")
     twin_json = R.main(mesh_path, None, None, "", None, tmp_path / "twin", cfg, segmentation=objects_json)
     twin = schemas.load(twin_json, schemas.Twin)
-    assert [o.name for o in twin.objects] == ["box"] and twin.objects[0].gaussians == ""
+    assert twin.objects[0].urdf == "objects/blue_box/blue_box.urdf"
+    assert [o.name for o in twin.objects] == ["blue box"] and twin.objects[0].gaussians == ""
     assert twin.objects[0].mass == pytest.approx(0.06**3 * cfg.density, rel=0.15)
     tw = load(twin_json)
     try:
-        assert tw.settle_stats["displacement_mm"]["box"] < 2.0
+        assert tw.settle_stats["displacement_mm"]["blue box"] < 2.0
     finally:
         tw.close()
 
