@@ -3,8 +3,17 @@
 ``render(gaussians, K, c2w, width, height, backend=...)``
 
 * ``torch``: differentiable reference (the oracle). CPU or CUDA: the device follows the tensors.
-* ``numba``: forward only, compiled CPU kernel with 16x16 tile binning; same rules, same outputs.
-* ``gsplat``: ``gsplat.rasterization_2dgs`` (CUDA only), imported lazily.
+  Which (pixel, surfel) pairs composite is decided without gradients (by the numba kernel when
+  numba is installed, else a vectorised numpy/torch search); alpha, depth and the sums are then
+  recomputed with autograd on just those pairs (flat per-pixel segments, no padding).
+* ``numba``: forward only, compiled single-threaded CPU kernel: 16x16 tiles, surfels visited front
+  to back, each touching only the pixels of its exact ellipse box. Same rules, same outputs.
+  (Single-threaded on purpose: OpenMP worker threads spin after a parallel region and starved
+  torch on the 2-core machines, ~100x slower elementwise ops; planning parallelises by process.)
+* ``gsplat``: ``gsplat.rasterization_2dgs`` (CUDA only), imported lazily. Mapped conventions:
+  viewmats = inverse(c2w) (OpenCV axes, as gsplat expects), principal point + 0.5 px (gsplat
+  samples pixel centres at i + 0.5), scales padded with a zero third axis. Its distortion map uses
+  its own depth convention and ``n_contrib``/``visible`` are not reported.
 
 The image model is 2DGS (Huang et al. 2024). Each surfel k spans the plane
 ``P(u,v) = mu + s_u u t_u + s_v v t_v``; with K and the world-to-camera transform this gives a

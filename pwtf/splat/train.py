@@ -63,9 +63,10 @@ class SplatTrainConfig:
     """Initial disc scale = this x RMS distance to the 3 nearest initial points."""
     init_normals: str = "random"
     """Initial disc orientation: "random" or "up" (+z, tabletops)."""
-    lr_means: float = 1.6e-4
-    """Position LR at step 0, times the scene radius."""
-    lr_means_final: float = 1.6e-6
+    lr_means: float = 1.6e-3
+    """Position LR at step 0, times the scene radius. 10x 3DGS's value (tuned for 30k steps): in
+    300-step fits it gained +2.0 dB held-out on a synthetic scene and +0.7 dB on a pybullet one."""
+    lr_means_final: float = 1.6e-5
     """Position LR at the last step, times the scene radius (exponential decay in between)."""
     lr_quats: float = 1e-3
     """Rotation LR."""
