@@ -213,7 +213,7 @@ def make_stick(
     assets: AssetWriter, rng: np.random.Generator, name: str = "drum_stick"
 ) -> tuple[Placed, dict]:
     """A mallet along x: an octagonal handle (flats up and to the sides) and a ball head at +x."""
-    length = float(rng.uniform(0.26, 0.29))
+    length = float(rng.uniform(0.24, 0.26))
     r_h, r_b = 0.012, float(rng.uniform(0.017, 0.019))
     handle = cylinder(r_h, length - r_b, -(length - r_b) / 2, sections=8, turn=math.pi / 8)
     handle.apply_transform(trimesh.transformations.rotation_matrix(math.pi / 2, [0, 1, 0]))
@@ -313,8 +313,8 @@ def make_xylophone(
     Bars lie along the base's y axis, side by side along x; bar 0 (the longest, lowest pitch) is
     at -x or +x by the seed. Bar poses are relative to the base: see :func:`place_bars`.
     """
-    n = int(rng.integers(6, 9))
-    width, gap, thick = 0.03, 0.008, 0.012
+    n = int(rng.integers(5, 8))
+    width, gap, thick = 0.028, 0.006, 0.012
     longest = float(rng.uniform(0.15, 0.17))
     shortest = float(rng.uniform(0.085, 0.095))
     lengths = np.linspace(longest, shortest, n)

@@ -45,3 +45,4 @@ __all__ = ["Layout", "SceneState", "Task", "get_task", "known_tasks", "register_
 from pwtf.tasks import clean_up  # noqa: E402,F401,I001
 from pwtf.tasks import water_plant  # noqa: E402,F401,I001
 from pwtf.tasks import play_drum  # noqa: E402,F401,I001
+from pwtf.tasks import lowest_tune  # noqa: E402,F401,I001

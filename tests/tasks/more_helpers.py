@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
 import pybullet as p
 import pytest
 
 from pwtf.synth import world as W
 from pwtf.synth.scene import SceneConfig, generate_world
 from pwtf.tasks import get_task
-from pwtf.tasks.state import capture
+from pwtf.tasks.state import Contact, capture
 
 SEEDS = range(5)
 
@@ -79,3 +82,19 @@ def run_scripted(task_name, worlds, seeds, client) -> list[bool]:
         lw.robot.close()
         p.resetSimulation(physicsClientId=client)
     return wins
+
+
+def put_head(lw, stick, head, yaw):
+    """Stick level along ``yaw`` with its head centre at ``head``."""
+    g = lw.world.goal
+    u = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    base = np.asarray(head) - g["head_offset"][0] * u
+    p.resetBasePositionAndOrientation(
+        lw.bodies[stick], base.tolist(), W.yaw_quat(yaw), physicsClientId=lw.client
+    )
+    lw.step(1)
+
+
+def with_hold(state, stick):
+    state.contacts.append(Contact(*sorted((stick, "robot")), 10.0, 0.0))
+    return state

@@ -2,16 +2,23 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pybullet as p
 import pytest
-from more_helpers import SEEDS, check_false_at_start, check_settled, load, make_worlds, run_scripted
+from more_helpers import (
+    SEEDS,
+    check_false_at_start,
+    check_settled,
+    load,
+    make_worlds,
+    put_head,
+    run_scripted,
+    with_hold,
+)
 
 from pwtf.synth import world as W
 from pwtf.tasks import get_task
-from pwtf.tasks.state import Contact, capture
+from pwtf.tasks.state import capture
 
 TASK = "play_drum"
 
@@ -38,22 +45,6 @@ def test_worlds_settle(worlds, client):
 
 def test_criterion_false_at_start(worlds, client):
     check_false_at_start(TASK, worlds, client)
-
-
-def put_head(lw, stick, head, yaw):
-    """Stick level along ``yaw`` with its head centre at ``head``."""
-    g = lw.world.goal
-    u = np.array([math.cos(yaw), math.sin(yaw), 0.0])
-    base = np.asarray(head) - g["head_offset"][0] * u
-    p.resetBasePositionAndOrientation(
-        lw.bodies[stick], base.tolist(), W.yaw_quat(yaw), physicsClientId=lw.client
-    )
-    lw.step(1)
-
-
-def with_hold(state, stick):
-    state.contacts.append(Contact(*sorted((stick, "robot")), 10.0, 0.0))
-    return state
 
 
 def test_near_misses(worlds, client):

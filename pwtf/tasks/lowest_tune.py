@@ -1,0 +1,109 @@
+"""Lowest tune: "Play the lowest pitch with the drum stick".
+
+The xylophone's bars are separate static bodies (contacts are per body), graded in length;
+the longest plays the lowest pitch. Success: the stick is held by the robot, touches the longest
+bar with its head down on it, and touches no other bar.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from pwtf.schemas import Pose, World
+from pwtf.synth import objects_more as O
+from pwtf.synth import world as W
+from pwtf.tasks import register_task
+from pwtf.tasks.base import Layout, Task
+from pwtf.tasks.more_common import head_point, held, point, poses, reach, rot, strike
+from pwtf.tasks.state import SceneState
+
+REGION = (0.34, 0.9, -0.28, 0.3)
+"""Where the xylophone and the stick go: a little more of the table than the default workspace."""
+
+ON_TOL = 0.005
+"""Head bottom at most this far above the bar's top counts as on it, metres."""
+
+
+@register_task
+class LowestTune(Task):
+    name = "lowest_tune"
+    instruction = "Play the lowest pitch with the drum stick"
+
+    def build(self, rng, distractors, assets, keep_out=()) -> Layout:
+        stick, s_info = O.make_stick(assets, rng)
+        xylo, bars, x_info = O.make_xylophone(assets, rng)
+        extra = [W.make_distractor(assets, rng, i) for i in range(distractors)]
+        W.place(rng, [xylo, stick] + extra, region=REGION, keep_out=keep_out, margin=0.02)
+        O.rest_stick(stick, s_info)
+        x, y, _ = xylo.obj.pose.position
+        xylo.obj.pose = Pose([x, y, 0.0], xylo.obj.pose.quaternion)
+        O.place_bars(xylo.obj, bars, x_info)
+        longest = max(x_info["bars"], key=lambda b: b["length"])
+        goal = {
+            "type": "tool_contact_one_of",
+            "stick": "drum_stick",
+            "target": longest["name"],
+            "instrument": xylo.obj.name,
+            "target_half_extents": [
+                x_info["bar_half_width"],
+                longest["length"] / 2,
+                x_info["bar_half_thickness"],
+            ],
+            **s_info,
+            **x_info,
+        }
+        bar = next(b for b in bars if b.name == longest["name"])
+        head = point(stick.obj.pose.position, stick.obj.pose.quaternion, s_info["head_offset"])
+        goal["start_distance_xy"] = float(np.hypot(*(head[:2] - np.asarray(bar.pose.position[:2]))))
+        return Layout([xylo.obj] + bars + [stick.obj] + [d.obj for d in extra], [], goal)
+
+    @staticmethod
+    def measure(state: SceneState, goal: dict) -> tuple[float, float]:
+        """(head centre's distance outside the target bar's top rectangle, head bottom above it)."""
+        head = head_point(state, goal)
+        bar = state.objects[goal["target"]]
+        hx, hy, hz = goal["target_half_extents"]
+        local = rot(bar.quaternion).T @ (head - np.asarray(bar.position))
+        out = math.hypot(max(abs(local[0]) - hx, 0.0), max(abs(local[1]) - hy, 0.0))
+        return float(out), float(local[2] - goal["head_radius"] - hz)
+
+    def success(self, state: SceneState, goal: dict) -> bool:
+        s = goal["stick"]
+        others = [b["name"] for b in goal["bars"] if b["name"] != goal["target"]]
+        out, h = self.measure(state, goal)
+        return bool(
+            held(state, s)
+            and state.touching(s, goal["target"])
+            and not any(state.touching(s, b) for b in others)
+            and out < 0.5 * goal["head_radius"]
+            and h < ON_TOL
+        )
+
+    def progress(self, state: SceneState, goal: dict) -> float:
+        """0.2 reach the stick, 0.2 hold it, 0.4 bring the head over the longest bar, 0.2 lower it."""
+        if self.success(state, goal):
+            return 1.0
+        out, h = self.measure(state, goal)
+        s = state.objects[goal["stick"]].position
+        hold = float(held(state, goal["stick"]))
+        over = float(np.clip(1.0 - out / max(goal["start_distance_xy"], 1e-6), 0.0, 1.0))
+        low = hold * float(out < 0.5 * goal["head_radius"]) * float(np.clip(1.0 - h / 0.1, 0.0, 1.0))
+        score = 0.2 * max(reach(state, s), hold) + 0.2 * hold + 0.4 * hold * over + 0.2 * low
+        return float(np.clip(score, 0.0, 0.95))
+
+    def scripted_solution(self, world: World, state: SceneState | None = None) -> list:
+        """Stick across the bars from beyond the longest end, head on the longest bar's middle.
+
+        Coming in across the bars, any slip of the stick along the fingers moves the head along the
+        bar, where it has room, not onto a neighbour.
+        """
+        goal = world.goal
+        pz = poses(world, state)
+        (bx, by, bz), _ = pz[goal["target"]]
+        (cx, cy, _), _ = pz[goal["instrument"]]
+        top = bz + goal["target_half_extents"][2]
+        along = math.atan2(cy - by, cx - bx)  # from the longest bar towards the others
+        target = (bx, by, top + goal["head_radius"] - 0.003)
+        return strike(world, state, target, along, top + 0.06)

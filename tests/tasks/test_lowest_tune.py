@@ -1,0 +1,92 @@
+"""Lowest tune: five seeded worlds, the criterion and its near misses, a scripted Franka."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pybullet as p
+import pytest
+from more_helpers import (
+    SEEDS,
+    check_false_at_start,
+    check_settled,
+    load,
+    make_worlds,
+    put_head,
+    run_scripted,
+    with_hold,
+)
+
+from pwtf import schemas
+from pwtf.synth import world as W
+from pwtf.tasks import get_task
+from pwtf.tasks.state import capture
+
+TASK = "lowest_tune"
+
+
+@pytest.fixture(scope="module")
+def worlds(tmp_path_factory):
+    return make_worlds(TASK, tmp_path_factory)
+
+
+@pytest.fixture
+def client():
+    cid = W.new_client()
+    yield cid
+    p.disconnect(cid)
+
+
+def test_instruction_and_graded_bars(worlds):
+    assert get_task(TASK).instruction == "Play the lowest pitch with the drum stick"
+    world = schemas.load(worlds[0][0] / "world.json", schemas.World)
+    bars = [o for o in world.objects if o.role == "instrument_bar"]
+    lengths = [b["length"] for b in world.goal["bars"]]
+    assert len(bars) == len(lengths) >= 5 and all(b.kind == "static" for b in bars)
+    assert lengths == sorted(lengths, reverse=True) and world.goal["target"] == world.goal["bars"][0]["name"]
+
+
+def test_worlds_settle(worlds, client):
+    check_settled(worlds, client)
+
+
+def test_criterion_false_at_start(worlds, client):
+    check_false_at_start(TASK, worlds, client)
+
+
+def test_near_misses(worlds, client):
+    t = get_task(TASK)
+    lw = load(worlds, 1, client)
+    g = lw.world.goal
+    st = capture(lw)
+    bar = [np.asarray(st.objects[b["name"]].position) for b in g["bars"]]
+    yaw = p.getEulerFromQuaternion(st.objects[g["target"]].quaternion)[2] + math.pi / 2
+    top = bar[0][2] + g["bar_half_thickness"]
+    r = g["head_radius"]
+    # Head on the longest bar, the stick not held.
+    put_head(lw, "drum_stick", bar[0][:2].tolist() + [top + r - 0.0005], yaw)
+    st = capture(lw)
+    assert st.touching("drum_stick", g["target"]) and not t.success(st, g)
+    assert t.success(with_hold(st, "drum_stick"), g)
+    # Held, on the second-longest bar.
+    put_head(lw, "drum_stick", bar[1][:2].tolist() + [top + r - 0.0005], yaw)
+    st = with_hold(capture(lw), "drum_stick")
+    assert st.touching("drum_stick", g["bars"][1]["name"]) and not t.success(st, g)
+    # Held, over the gap: touching the longest bar and its neighbour.
+    mid = (bar[0][:2] + bar[1][:2]) / 2
+    put_head(lw, "drum_stick", mid.tolist() + [top + r - 0.0008], yaw)
+    st = with_hold(capture(lw), "drum_stick")
+    assert st.touching("drum_stick", g["target"]) and st.touching("drum_stick", g["bars"][1]["name"])
+    assert not t.success(st, g)
+
+
+def test_scripted_franka_one_seed(worlds, client):
+    assert run_scripted(TASK, worlds, [0], client) == [True]
+
+
+@pytest.mark.slow
+def test_scripted_franka_five_seeds(worlds, client):
+    wins = run_scripted(TASK, worlds, SEEDS, client)
+    print("lowest_tune scripted", wins)
+    assert sum(wins) >= 4, wins
