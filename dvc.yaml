@@ -56,6 +56,35 @@ stages:
       outs:
         - data/poses/${item}
 
+  splat:
+    foreach: ${scenes}
+    do:
+      cmd: python stages/splat.py ${item}
+      deps:
+        - data/config/${item}/splat.yaml
+        - data/poses/${item}
+        - data/scenes/${item}  # ground-truth depth frames, for metrics only
+        - stages/splat.py
+        - stages/_stage.py
+        - pwtf/splat
+      outs:
+        - data/splat/${item}
+
+  mesh:
+    foreach: ${scenes}
+    do:
+      cmd: python stages/mesh.py ${item}
+      deps:
+        - data/config/${item}/mesh.yaml
+        - data/splat/${item}
+        - data/poses/${item}/cameras.json
+        - data/scenes/${item}  # the true surface, for metrics only
+        - stages/mesh.py
+        - stages/_stage.py
+        - pwtf/mesh
+      outs:
+        - data/mesh/${item}
+
   twin_gt:
     foreach: ${scenes}
     do:
@@ -86,3 +115,34 @@ stages:
         - pwtf/tasks
       outs:
         - data/episodes/${item}
+
+  score:
+    foreach: ${scenes}
+    do:
+      cmd: python stages/score.py ${item}
+      deps:
+        - data/config/${item}/score.yaml
+        - data/episodes/${item}
+        - data/twin_gt/${item}
+        - data/scenes/${item}
+        - stages/score.py
+        - stages/_stage.py
+        - pwtf/score
+      outs:
+        - data/score/${item}
+
+  results:
+    # The suite's success table over every scored scene and method: small files kept in git.
+    cmd: python -m pwtf.score.suite data/score/*/*/metrics.json --out data/results
+    deps:
+      - data/score
+      - pwtf/score/suite.py
+    outs:
+      - data/results/success_table.json:
+          cache: false
+      - data/results/success_table.md:
+          cache: false
+      - data/results/success_by_task.png:
+          cache: false
+      - data/results/index.html:
+          cache: false

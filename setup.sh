@@ -5,16 +5,21 @@ set -euo pipefail
 cd "$(dirname "$0")"
 VENV="${PWTF_VENV:-.venv}"
 
-# open3d needs libusb and libgomp; video I/O via ffmpeg comes with imageio-ffmpeg.
+# open3d needs libusb and libgomp; video I/O via ffmpeg comes with imageio-ffmpeg; the report's
+# browser test uses Debian's chromium (PWTF_NO_BROWSER=1 skips it).
 need=()
 for lib in libusb-1.0.so.0 libgomp.so.1 libGL.so.1; do
   ldconfig -p | grep -q "$lib" || need+=("$lib")
 done
+pkgs=(libusb-1.0-0 libgomp1 libgl1)
+if [ -z "${PWTF_NO_BROWSER:-}" ] && ! command -v chromium >/dev/null 2>&1; then
+  need+=(chromium); pkgs+=(chromium)
+fi
 if [ ${#need[@]} -gt 0 ]; then
   echo "[setup] installing Debian packages for: ${need[*]}"
   SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
   $SUDO apt-get update -qq
-  $SUDO env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libusb-1.0-0 libgomp1 libgl1 >/dev/null
+  $SUDO env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${pkgs[@]}" >/dev/null
 fi
 
 if [ ! -x "$VENV/bin/python" ]; then

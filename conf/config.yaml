@@ -24,3 +24,8 @@ hydra:
 plan:
   critic:
     cache_dir: ${oc.env:PWTF_CRITIC_CACHE,.critic_cache}
+
+# Scoring judges the episode of the same method, planned in the same twin.
+score:
+  method: ${plan.method}
+  twin: ${plan.twin}

@@ -98,6 +98,18 @@ def _poses_default():
     return PosesConfig()
 
 
+def _splat_default():
+    from pwtf.splat.stage import SplatStageConfig
+
+    return SplatStageConfig()
+
+
+def _mesh_default():
+    from pwtf.mesh.tsdf import MeshConfig
+
+    return MeshConfig()
+
+
 def _gt_twin_default():
     from pwtf.twin.export_gt import GtTwinConfig
 
@@ -145,12 +157,15 @@ class PwtfConfig:
     """pwtf.synth.scan.ScanConfig: how a synthetic scene's handheld scan is filmed."""
     poses: Any = field(default_factory=_poses_default)
     """pwtf.poses.export.PosesConfig: keyframes, SfM, chessboard alignment."""
-    splat: dict[str, Any] = field(default_factory=dict)
-    mesh: dict[str, Any] = field(default_factory=dict)
+    splat: Any = field(default_factory=_splat_default)
+    """pwtf.splat.stage.SplatStageConfig: the 2DGS fit and its evaluation."""
+    mesh: Any = field(default_factory=_mesh_default)
+    """pwtf.mesh.tsdf.MeshConfig: TSDF fusion of rendered median depth, workspace crop."""
     segment: dict[str, Any] = field(default_factory=dict)
     twin: TwinStageConfig = field(default_factory=TwinStageConfig)
     plan: PlanStageConfig = field(default_factory=PlanStageConfig)
     score: dict[str, Any] = field(default_factory=dict)
+    """pwtf.score.execute.ScoreConfig keys (checked by the score stage), plus ``method``."""
 
 
 STAGE_KEYS: dict[str, tuple[str, ...]] = {

@@ -175,7 +175,8 @@ class Cameras:
     frames: list[CameraFrame]
     schema: Literal["pwtf.cameras"] = "pwtf.cameras"
     version: Literal[1] = 1
-    frame: Literal["table"] = "table"
+    frame: Literal["table", "arbitrary"] = "table"
+    """"table": metric, chessboard-aligned; "arbitrary": no board, scale and frame arbitrary."""
     source: str = ""
     """Where the poses came from: 'ground_truth', 'sfm', ..."""
 

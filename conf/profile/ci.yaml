@@ -24,3 +24,13 @@ plan:
     cem:
       samples: 30
       iterations: 2
+splat:
+  train_width: 160
+  eval_width: 256
+  train:
+    iterations: 300
+    max_gaussians: 6000
+    densify_until_iter: 200
+    reg_from_iter: 150
+    checkpoint_every: 100
+    progress: false

@@ -375,7 +375,8 @@ def _run(cfg, src, spec, tmp, work, gt, timings, warnings) -> dict:
             frames.append(
                 schemas.CameraFrame(f"images/{img.name}", c2w.tolist(), by_name[img.name].source_index)
             )
-        cams = schemas.Cameras(W, H, K.tolist(), frames, source="sfm")
+        cams = schemas.Cameras(W, H, K.tolist(), frames, source="sfm",
+                               frame="table" if am.get("warning") is None else "arbitrary")
         schemas.save(tmp / "cameras.json", cams, STAGE)
         (tmp / "transforms.json").write_text(dumps(transforms_json(cams)))
         pts = list(und.points3D.values())

@@ -21,7 +21,7 @@ from pwtf.geometry import intrinsics, look_at, pybullet_projection_matrix, pybul
 DEFAULT_BOARD = boardlib.BoardSpec(7, 6, 0.04)
 """The board of the test scene: 40 mm squares are found reliably at 640x480."""
 
-TINY_RENDERER_OFFSET = (0.5, -0.5)
+TINY_RENDERER_OFFSET = (0.0, 0.0)  # pwtf.geometry.pybullet_projection_matrix now renders exactly at K
 """Where TinyRenderer's principal point lands relative to the K given to
 :func:`pwtf.geometry.pybullet_projection_matrix`, pixels (u, v)."""
 

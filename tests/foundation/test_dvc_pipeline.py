@@ -114,3 +114,21 @@ def test_end_to_end_plan_on_ground_truth_twin(project):
     assert 1 <= len(episode.steps) <= 8
     assert episode.success_in_twin, f"oracle did not press the spacebar in {len(episode.steps)} steps"
     assert (project / "data" / "episodes" / scene / "full" / "actions.json").is_file()
+
+
+def test_end_to_end_score_and_results(project):
+    """The plan executed in the ground-truth world; the suite's table counts the trial."""
+    if not (REPO / "stages" / "score.py").is_file():
+        pytest.skip("score stage not present")
+    scene = SCENES[1]
+    _dvc(project, "repro", f"score@{scene}", "results")
+    import json
+
+    metrics = json.loads((project / "data" / "score" / scene / "full" / "metrics.json").read_text())
+    episode = json.loads((project / "data" / "episodes" / scene / "full" / "episode.json").read_text())
+    assert metrics["twin_success"] == episode["success_in_twin"]
+    assert isinstance(metrics["success"], bool) and 0.0 <= metrics["final_progress"] <= 1.0
+    html = (project / "data" / "score" / scene / "full" / "report.html").read_text()
+    assert f'data-success="{str(metrics["success"]).lower()}"' in html
+    table = json.loads((project / "data" / "results" / "success_table.json").read_text())
+    assert "press_spacebar" in json.dumps(table)
