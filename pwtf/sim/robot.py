@@ -96,7 +96,8 @@ class Franka:
             useFixedBase=True,
             physicsClientId=self._ik_client,
         )
-        weakref.finalize(self, _disconnect, self._ik_client)
+        # Runs once: at close() or when garbage collected, never again after the id is reused.
+        self._finalizer = weakref.finalize(self, _disconnect, self._ik_client)
         self.finger_target = FINGER_OPEN
         self.finger_force = 20.0
         self.reset_home()
@@ -195,7 +196,7 @@ class Franka:
 
     def close(self) -> None:
         """Disconnect the private IK client (also done when the Franka is garbage collected)."""
-        _disconnect(self._ik_client)
+        self._finalizer()
 
     # ------------------------------------------------------------------ commands
 
