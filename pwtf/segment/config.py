@@ -78,8 +78,12 @@ class SegmentConfig:
     """Candidates whose largest extent is below this are dropped."""
     color_regions: bool = True
     """Also propose flat regions on the table whose colour differs from the table (a spill)."""
-    color_threshold: float = 6.0
-    """Colour distance from the table's median colour, in units of the table's colour spread (MAD)."""
+    color_threshold: float = 4.0
+    """A table vertex is off-colour when one colour channel (smoothed) differs from the table's
+    median by more than this many table spreads (robust MAD). Measured on clean_up seed 0: the tea
+    spill sits at ~5.5, 99 % of the textured table below ~2.5 (the chessboard is off-colour too)."""
+    color_smooth_rings: int = 2
+    """Vertex colours are averaged over this many rings of mesh neighbours first (texture noise)."""
     color_min_area: float = 0.0015
     """Flat colour regions smaller than this (m^2) are ignored."""
     max_color_candidates: int = 4

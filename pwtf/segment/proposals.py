@@ -103,12 +103,31 @@ class MeshInfo:
         )
         self.vertex_rgb = rgb
         on_table = np.abs(self.vertex_height) < cfg.ransac_threshold
-        table = rgb[on_table] if on_table.sum() > 10 else rgb
+        smooth = _smooth_vertices(mesh, rgb, cfg.color_smooth_rings)
+        table = smooth[on_table] if on_table.sum() > 10 else smooth
         self.table_rgb = np.median(table, 0)
         spread = 1.4826 * np.median(np.abs(table - self.table_rgb), 0) + 2.0
-        dist = np.linalg.norm((rgb - self.table_rgb) / spread, axis=1) / np.sqrt(3)
+        # Largest per-channel deviation, in units of the table's spread: a brown spill on a pink
+        # table differs in one channel by far more than the table's own texture does.
+        dist = (np.abs(smooth - self.table_rgb) / spread).max(1)
+        self.vertex_color_distance = dist
         self.vertex_odd_color = (dist > cfg.color_threshold) & (np.abs(self.vertex_height) < cfg.min_height)
         self.face_odd_color = self.vertex_odd_color[self.faces].sum(1) >= 2
+
+
+def _smooth_vertices(mesh: trimesh.Trimesh, values: np.ndarray, rings: int) -> np.ndarray:
+    """``values`` (V, C) averaged over each vertex's ``rings``-ring neighbourhood."""
+    if rings <= 0 or len(mesh.vertices) == 0:
+        return values
+    n = len(mesh.vertices)
+    e = np.asarray(mesh.edges_unique)
+    a = sparse.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    a = (a + a.T + sparse.eye(n)).tocsr()
+    deg = np.asarray(a.sum(1)).ravel()[:, None]
+    out = values.astype(float)
+    for _ in range(rings):
+        out = (a @ out) / deg
+    return out
 
 
 def _components(valid: np.ndarray, depth: np.ndarray, depth_edge: float, min_px: int) -> list[np.ndarray]:

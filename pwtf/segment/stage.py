@@ -74,6 +74,7 @@ class Segmentation:
         patches = [
             table_patch(self.mesh, self.plane, self.object_mesh(k).vertices, bg, cfg)
             for k in range(len(self.objects))
+            if self.objects[k].kind != "color"  # a spill hides no table
         ]
         return trimesh.util.concatenate([bg] + [p for p in patches if p is not None])
 

@@ -78,6 +78,8 @@ class ReconstructConfig:
     """V-HACD maximum concavity: 0.05 keeps a dozen hulls (the default 0.0025 gives ~60-80)."""
     vhacd_resolution: int = 50_000
     """V-HACD voxels."""
+    flat_lift_m: float = 0.0003
+    """Flat objects (spills) are drawn this far above the table plane (visual only)."""
     clearance_m: float = 0.001
     """Objects start this far above the table (lowest collision point) and settle at load."""
     gaussian_radius: float = 0.02
@@ -423,12 +425,19 @@ def background_collision(
 class BuiltObject:
     name: str
     role: str
-    solid: Solid
+    solid: Solid | None
+    """None for a flat object (a spill): it has a surface, no volume."""
     com: np.ndarray
     mass: float
     hulls: int
     method: str
     pose: Pose
+    surface: trimesh.Trimesh | None = None
+    """The mesh Gaussians are anchored to (the closed mesh, or the flat patch), table frame."""
+
+    @property
+    def flat(self) -> bool:
+        return self.solid is None
 
 
 def _robot(robot: RobotSpec | None, cfg: ReconstructConfig) -> RobotSpec:
@@ -438,6 +447,44 @@ def _robot(robot: RobotSpec | None, cfg: ReconstructConfig) -> RobotSpec:
     return RobotSpec(
         base_pose=Pose(list(cfg.robot_position), [0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)])
     )
+
+
+def flat_urdf(name: str, rgba) -> str:
+    return f"""<?xml version="1.0"?>
+<robot name="{name}">
+  <link name="{name}">
+    <inertial>
+      <mass value="0"/>
+      <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>
+    </inertial>
+    <visual>
+      <geometry><mesh filename="visual.obj" scale="1 1 1"/></geometry>
+      <material name="{name}_colour"><color rgba="{_f(rgba)}"/></material>
+    </visual>
+  </link>
+</robot>
+"""
+
+
+def _flat_object(c, surface: trimesh.Trimesh, plane: Plane, out_dir: Path, cfg: ReconstructConfig):
+    """A flat thing on the table (a spill): a static, visual-only patch and a goal region."""
+    from pwtf.schemas import Region
+
+    lifted = surface.copy()
+    lifted.vertices = plane.project(lifted.vertices) + cfg.flat_lift_m * plane.normal
+    w = lifted.area_faces[:, None]
+    com = (lifted.triangles_center * w).sum(0) / max(float(w.sum()), 1e-12)
+    d = out_dir / "objects" / slug(c.name)
+    d.mkdir(parents=True)
+    local = lifted.copy()
+    local.apply_translation(-com)
+    local.export(d / "visual.obj")
+    surface.export(d / "surface.ply")
+    (d / f"{slug(c.name)}.urdf").write_text(flat_urdf(slug(c.name), _rgba(surface)))
+    lo, hi = lifted.bounds
+    region = Region(c.name, ((lo + hi) / 2).tolist(), np.maximum((hi - lo) / 2, 0.0005).tolist())
+    b = BuiltObject(c.name, c.role, None, com, 0.0, 0, "flat", Pose([float(x) for x in com]), lifted)
+    return b, region
 
 
 def build_twin(
@@ -455,9 +502,21 @@ def build_twin(
     built: list[BuiltObject] = []
     object_meshes = []
     (out_dir / "objects").mkdir(parents=True, exist_ok=True)
+    regions = []
     for k, c in enumerate(seg.objects):
         t0 = time.perf_counter()
         surface = seg.object_mesh(k)
+        if c.kind == "color":
+            b, region = _flat_object(c, surface, seg.plane, out_dir, cfg)
+            built.append(b)
+            regions.append(region)
+            object_meshes.append(b.surface)
+            stats["objects"][c.name] = {
+                "flat": True,
+                "area_m2": float(surface.area),
+                "time_s": time.perf_counter() - t0,
+            }
+            continue
         solid = solid_from_surface(surface, seg.plane, cfg.voxel_m, cfg.smooth_iterations)
         if solid.volume <= 0 or len(solid.mesh.faces) == 0:
             raise StageError(
@@ -491,7 +550,7 @@ def build_twin(
         hv = obj_vertices(d / "collision.obj") + com
         lift = max(0.0, cfg.clearance_m - float(seg.plane.height(hv).min())) if len(hv) else cfg.clearance_m
         pose = Pose([float(x) for x in com + lift * seg.plane.normal], [0.0, 0.0, 0.0, 1.0])
-        built.append(BuiltObject(c.name, c.role, solid, com, mass, hulls, method, pose))
+        built.append(BuiltObject(c.name, c.role, solid, com, mass, hulls, method, pose, solid.mesh))
         object_meshes.append(solid.mesh)
         stats["objects"][c.name] = {
             "volume_m3": solid.volume,
@@ -555,7 +614,7 @@ def build_twin(
             role=b.role,
             urdf=f"objects/{slug(b.name)}/{slug(b.name)}.urdf",
             pose=b.pose,
-            movable=True,
+            movable=not b.flat,
             mass=b.mass,
             lateral_friction=cfg.friction,
             gaussians=gaussian_paths.get(b.name, ""),
@@ -570,6 +629,7 @@ def build_twin(
         objects=objects,
         background_urdf="background/background.urdf",
         background_gaussians=bg_gauss,
+        regions=regions,
     )
     from pwtf.twin.load import twin_as_world
 
@@ -685,8 +745,19 @@ def object_metrics(seg: Segmentation, built: list[BuiltObject], world_json, voxe
             out[b.name] = {"note": "no ground-truth object of this name"}
             continue
         lo, hi = gt.bounds[0] - 0.03, gt.bounds[1] + 0.03
-        closed = surface_metrics(b.solid.mesh, gt, (lo, hi), count=20_000)
         seg_m = surface_metrics(seg.object_mesh(k), gt, (lo, hi), count=20_000)
+        if b.flat:
+            w = gt.area_faces[:, None]
+            true_c = (gt.triangles_center * w).sum(0) / w.sum()
+            out[b.name] = {
+                "fscore_5mm_segmented_surface": seg_m["fscore"],
+                "precision_segmented_surface": seg_m["precision"],
+                "recall_segmented_surface": seg_m["recall"],
+                "centroid_error_mm": float(np.linalg.norm((b.com - true_c)[:2]) * 1000),
+                "flat": True,
+            }
+            continue
+        closed = surface_metrics(b.solid.mesh, gt, (lo, hi), count=20_000)
         glo = np.minimum(gt.bounds[0], b.solid.mesh.bounds[0]) - voxel
         ghi = np.maximum(gt.bounds[1], b.solid.mesh.bounds[1]) + voxel
         axes = [np.arange(glo[i], ghi[i], voxel) + voxel / 2 for i in range(3)]

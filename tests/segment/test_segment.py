@@ -40,7 +40,7 @@ def test_box_and_spill_found_and_named_by_points():
     assert np.allclose(lo[:2], [0.09, -0.09], atol=0.006) and np.allclose(hi, [0.15, -0.03, 0.06], atol=0.006)
     spill = seg.object_mesh(1)
     r = np.linalg.norm(spill.vertices[:, :2] - [0.28, 0.08], axis=1)
-    assert r.max() < 0.045 and spill.area > 0.6 * np.pi * 0.04**2
+    assert r.max() < 0.05 and spill.area > 0.6 * np.pi * 0.04**2  # 4 mm grid, colours smoothed 2 rings
     # The background has a table patch where the box stood.
     bg = seg.background_mesh(cfg)
     under = np.abs(bg.vertices[:, 0] - 0.12) < 0.02

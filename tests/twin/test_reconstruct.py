@@ -218,3 +218,28 @@ def test_scene_with_distractors(tmp_path):
     assert m["ground_truth"]["cucumber"]["fscore_5mm"] > 0.9
     assert m["ground_truth"]["basket"]["fscore_5mm"] > 0.85
     assert max(m["settle"]["displacement_mm"].values()) < 2.0
+
+
+def test_a_spill_becomes_a_static_flat_object_and_region(tmp_path):
+    mesh_path = tmp_path / "scene.ply"
+    seg_scene.flat_scene().export(mesh_path)
+    seg = SegmentConfig(
+        movable=["box"],
+        targets=["spill"],
+        points={"box": [0.12, -0.06, 0.06], "spill": [0.28, 0.08, 0.0]},
+        views=24,
+        width=160,
+        height=120,
+    )
+    twin_json = R.main(mesh_path, None, None, "", None, tmp_path / "twin", R.ReconstructConfig(segment=seg))
+    twin = schemas.load(twin_json, schemas.Twin)
+    spill = twin.objects[1]
+    assert spill.name == "spill" and not spill.movable and spill.mass == 0.0
+    assert np.allclose(spill.pose.position[:2], [0.28, 0.08], atol=0.005)
+    (region,) = twin.regions
+    assert region.name == "spill" and 0.035 < region.half_extents[0] < 0.05
+    tw = load(twin_json)
+    try:
+        assert tw.settle_stats["displacement_mm"]["box"] < 2.0
+    finally:
+        tw.close()
