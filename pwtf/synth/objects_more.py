@@ -13,7 +13,7 @@ import math
 import numpy as np
 import trimesh
 
-from pwtf.schemas import Joint, Physics, Pose, WorldObject
+from pwtf.schemas import Physics, Pose, WorldObject
 from pwtf.synth import meshes as M
 from pwtf.synth.textures import make_texture
 from pwtf.synth.world import AssetWriter, Placed, draw_physics
@@ -377,73 +377,68 @@ def place_bars(base: WorldObject, bars: list[WorldObject], info: dict) -> None:
 
 
 def make_power_strip(
-    assets: AssetWriter, rng: np.random.Generator, name: str = "power_strip"
-) -> tuple[Placed, dict]:
-    """A power strip (fixed to the table) and a plug in its first socket on a vertical slide.
+    assets: AssetWriter, rng: np.random.Generator, name: str = "power_strip", plug_name: str = "charger"
+) -> tuple[Placed, Placed, dict]:
+    """A power strip (static) with a socket recess, and a charger plugged into it (movable).
 
-    The plug is a link on a prismatic joint (0 = seated, up to ``travel``); the socket's grip is a
-    spring whose rest lies far below the seat, so it holds the plug in with a near-constant
-    force (~``hold_force`` N) that a pull must overcome.
+    The charger's core sits in the recess (2 mm clearance a side), so it only comes out by being
+    lifted; nothing holds it there but gravity and the recess walls (no break-away force: the
+    world has no hook for one, see :mod:`pwtf.tasks.unplug_charger`).
     """
-    lx, ly, lz = float(rng.uniform(0.24, 0.28)), float(rng.uniform(0.055, 0.065)), 0.035
-    n = 4
-    body = [M.Box((0, 0, lz / 2), (lx / 2, ly / 2, lz / 2))]
+    lx, ly, lz = float(rng.uniform(0.24, 0.28)), float(rng.uniform(0.06, 0.07)), 0.035
+    n, depth, hole = 4, 0.012, 0.015
     pitch = (lx - 0.04) / n
     sockets = [-lx / 2 + 0.02 + (k + 0.5) * pitch for k in range(n)]
-    marks = [M.Box((x, 0, lz + 0.0005), (0.014, 0.014, 0.0005)) for x in sockets]
-    strip_mesh = M.boxes_mesh(body + marks)
-    tex = make_texture(rng, 512, base_rgb=rng.uniform(0.8, 0.95, 3), spread=0.15, shapes=60)
-    strip_obj = assets.textured_obj(name, "visual", strip_mesh, tex)
     k = int(rng.integers(0, n))
     px = sockets[k]
-    ph = (0.017, 0.014, float(rng.uniform(0.018, 0.022)))
-    plug_box = M.Box((0, 0, ph[2]), ph)
-    cable = M.Box((0, ph[1] + 0.03, ph[2] * 0.8), (0.004, 0.03, 0.004))
-    plug_mesh = M.boxes_mesh([plug_box, cable])
-    plug_tex = make_texture(rng, 256, base_rgb=rng.uniform(0.05, 0.25, 3), spread=0.2, shapes=40)
-    plug_obj = assets.textured_obj(name, "plug", plug_mesh, plug_tex)
-    travel = 0.08
-    links = [
-        M.LinkSpec("strip", strip_obj, collision=body, inertia=M.box_inertia((lx / 2, ly / 2, lz / 2))),
-        M.LinkSpec("plug", plug_obj, collision=[plug_box], mass=0.05, inertia=M.box_inertia(ph, 0.05)),
+    floor = lz - depth
+    top_h = depth / 2
+    zc = floor + top_h
+    body = [
+        M.Box((0, 0, floor / 2), (lx / 2, ly / 2, floor / 2)),
+        M.Box(((-lx / 2 + px - hole) / 2, 0, zc), ((px - hole + lx / 2) / 2, ly / 2, top_h)),
+        M.Box(((lx / 2 + px + hole) / 2, 0, zc), ((lx / 2 - px - hole) / 2, ly / 2, top_h)),
+        M.Box((px, (ly / 2 + hole) / 2, zc), (hole, (ly / 2 - hole) / 2, top_h)),
+        M.Box((px, -(ly / 2 + hole) / 2, zc), (hole, (ly / 2 - hole) / 2, top_h)),
     ]
-    seat = lz + 0.001
-    joints = [
-        M.JointSpec(
-            "plug_joint", "prismatic", "strip", "plug", (px, 0, seat), (0, 0, 1), 0.0, travel, 50.0, 1.0
-        )
-    ]
-    hold = float(rng.uniform(8.0, 12.0))
-    reach = 0.4
-    joint = Joint(
-        name="plug_joint",
-        type="prismatic",
-        axis=[0.0, 0.0, 1.0],
-        lower=0.0,
-        upper=travel,
-        stiffness=hold / reach,
-        damping=2.0,
-        rest=-reach,
-        link="plug",
+    marks = [M.Box((x, 0, lz + 0.0005), (0.012, 0.012, 0.0005)) for j, x in enumerate(sockets) if j != k]
+    mesh = M.boxes_mesh(body + marks)
+    tex = make_texture(rng, 512, base_rgb=rng.uniform(0.8, 0.95, 3), spread=0.15, shapes=60)
+    strip = _object(
+        assets,
+        name,
+        "power_strip",
+        "static",
+        mesh,
+        tex,
+        Physics(mass=0.0, lateral_friction=0.8),
+        collision=body,
     )
-    wo = WorldObject(
-        name=name,
-        role="power_strip",
-        kind="static",
-        urdf=assets.urdf(name, links, joints),
-        pose=Pose([0, 0, 0]),
-        physics=Physics(mass=0.0, lateral_friction=0.8),
-        mesh=assets.surface(name, M.boxes_mesh(body + [M.Box((px, 0, seat + ph[2]), ph)])),
-        joints=[joint],
-        links={"plug": "plug"},
+    core = M.Box((0, 0, depth / 2), (hole - 0.002, hole - 0.002, depth / 2))
+    ch = float(rng.uniform(0.022, 0.028))
+    brick = M.Box((0, 0, depth + 0.001 + ch / 2), (0.019, 0.015, ch / 2))
+    cable = M.Box((0, 0.015 + 0.02, depth + 0.001 + ch * 0.4), (0.004, 0.02, 0.004))
+    plug_mesh = M.boxes_mesh([core, brick, cable])
+    plug_tex = make_texture(rng, 512, base_rgb=rng.uniform(0.05, 0.3, 3), spread=0.25, shapes=80)
+    plug = _object(
+        assets,
+        plug_name,
+        "movable",
+        "movable",
+        plug_mesh,
+        plug_tex,
+        draw_physics(rng, (0.04, 0.07), (0.7, 0.9)),
+        collision=[core, brick],
+        surface=M.boxes_mesh([core, brick]),
     )
     info = {
-        "joint": f"{name}/plug_joint",
-        "plug_offset": [px, 0.0, seat + ph[2]],
-        "plug_half_extents": list(ph),
-        "hold_force": hold,
+        "socket_offset": [px, 0.0, floor],
+        "socket_depth": depth,
+        "grip_height": depth + 0.001 + ch / 2,
+        "plug_half_width": 0.015,
     }
-    return Placed(wo, radius=math.hypot(lx, ly) / 2 + 0.06, z=0.0, yaw_range=(-0.6, 0.6)), info
+    strip_placed = Placed(strip, radius=math.hypot(lx, ly) / 2 + 0.02, z=0.0, yaw_range=(-0.6, 0.6))
+    return strip_placed, Placed(plug, radius=0.03, z=0.0), info
 
 
 # ----------------------------------------------------------------------------- shoes

@@ -46,3 +46,4 @@ from pwtf.tasks import clean_up  # noqa: E402,F401,I001
 from pwtf.tasks import water_plant  # noqa: E402,F401,I001
 from pwtf.tasks import play_drum  # noqa: E402,F401,I001
 from pwtf.tasks import lowest_tune  # noqa: E402,F401,I001
+from pwtf.tasks import unplug_charger  # noqa: E402,F401,I001

@@ -1,0 +1,88 @@
+"""Unplug charger: "Unplug the charger".
+
+The power strip is static; the charger is a free body whose core sits in the strip's socket
+recess. Success: the charger is out of the socket by a distance, its core's bottom at least
+:data:`OUT_HEIGHT` above the strip's top, or the charger moved :data:`OUT_SIDE` sideways from the
+socket (set down elsewhere).
+
+Not modelled: a socket's holding force. A break-away constraint (removed once the measured
+pull exceeds a threshold) needs a per-step hook in :class:`pwtf.synth.world.LoadedWorld`, and
+world.json has no field to describe one (Joint has springs only); here the recess walls and
+gravity are all that keep the charger in, so a pull straight up is what unplugs it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pwtf.schemas import Pose, World
+from pwtf.synth import objects_more as O
+from pwtf.synth import world as W
+from pwtf.tasks import register_task
+from pwtf.tasks.base import Layout, Task
+from pwtf.tasks.more_common import carry_yaws, point, poses, reach, rot, yaw_of
+from pwtf.tasks.state import SceneState
+
+OUT_HEIGHT = 0.01
+"""Core bottom this far above the strip's top counts as out, metres."""
+OUT_SIDE = 0.03
+"""Or the charger this far (horizontally) from its socket."""
+
+
+@register_task
+class UnplugCharger(Task):
+    name = "unplug_charger"
+    instruction = "Unplug the charger"
+
+    def build(self, rng, distractors, assets, keep_out=()) -> Layout:
+        strip, plug, info = O.make_power_strip(assets, rng)
+        extra = [W.make_distractor(assets, rng, i) for i in range(distractors)]
+        W.place(rng, [strip] + extra, keep_out=keep_out, margin=0.03)
+        x, y, _ = strip.obj.pose.position
+        strip.obj.pose = Pose([x, y, 0.0], strip.obj.pose.quaternion)
+        seat = point([x, y, 0.0], strip.obj.pose.quaternion, info["socket_offset"])
+        plug.obj.pose = Pose([float(v) for v in seat + [0, 0, 0.001]], list(strip.obj.pose.quaternion))
+        goal = {"type": "unplug", "object": "charger", "socket_of": "power_strip", **info}
+        return Layout([strip.obj, plug.obj] + [d.obj for d in extra], [], goal)
+
+    @staticmethod
+    def measure(state: SceneState, goal: dict) -> tuple[float, float]:
+        """(core bottom's height above the strip's top, horizontal distance from the socket)."""
+        plug, strip = state.objects[goal["object"]], state.objects[goal["socket_of"]]
+        local = rot(strip.quaternion).T @ (
+            np.asarray(plug.position) - point(strip.position, strip.quaternion, goal["socket_offset"])
+        )
+        return float(local[2] - goal["socket_depth"]), float(np.hypot(local[0], local[1]))
+
+    def success(self, state: SceneState, goal: dict) -> bool:
+        up, side = self.measure(state, goal)
+        return up > OUT_HEIGHT or side > OUT_SIDE
+
+    def progress(self, state: SceneState, goal: dict) -> float:
+        """0.3 reach the charger, 0.7 pull it up out of the socket."""
+        if self.success(state, goal):
+            return 1.0
+        up, side = self.measure(state, goal)
+        out = max((up + goal["socket_depth"]) / (goal["socket_depth"] + OUT_HEIGHT), side / OUT_SIDE)
+        plug = state.objects[goal["object"]].position
+        score = 0.3 * reach(state, plug, 0.3) + 0.7 * float(np.clip(out, 0.0, 1.0))
+        return float(np.clip(score, 0.0, 0.95))
+
+    def scripted_solution(self, world: World, state: SceneState | None = None) -> list:
+        """Grasp the charger across its narrow side and pull it straight up (ends holding it)."""
+        from pwtf.sim.robot import Waypoint, down_quat
+
+        goal = world.goal
+        (x, y, z), q = poses(world, state)[goal["object"]]
+        yaw, _ = carry_yaws(yaw_of(q), yaw_of(q), world)
+        o = down_quat(yaw)
+        gz = z + goal["grip_height"]
+        return [
+            Waypoint("open"),
+            Waypoint("move", (x, y, gz + 0.10), o),
+            Waypoint("move", (x, y, gz), o, speed=0.05),
+            Waypoint("close", force=40.0, steps=90),
+            Waypoint("move", (x, y, gz + 0.02), o, speed=0.02),
+            Waypoint("move", (x, y, gz + 0.07), o, speed=0.06),
+            Waypoint("wait", steps=30),
+        ]
