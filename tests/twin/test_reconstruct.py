@@ -243,3 +243,27 @@ def test_a_spill_becomes_a_static_flat_object_and_region(tmp_path):
         assert tw.settle_stats["displacement_mm"]["box"] < 2.0
     finally:
         tw.close()
+
+
+@pytest.mark.slow
+def test_clean_up_scene_spill_and_sponge(tmp_path):
+    """clean_up seed 0: the sponge (a box) and the printed tea spill (flat, found by colour): ~60 s."""
+    scene = seg_scene.make_scene(tmp_path / "scene", task="clean_up", seed=0)
+    seg = SegmentConfig(movable=["sponge"], targets=["spill"], points=oracle_points(scene["world_json"]))
+    twin_json = R.main(
+        scene["mesh"],
+        None,
+        scene["cameras"],
+        scene["instruction"],
+        None,
+        tmp_path / "twin",
+        R.ReconstructConfig(segment=seg),
+        ground_truth_world=scene["world_json"],
+    )
+    m = json.loads((twin_json.parent / "metrics.json").read_text())
+    print(json.dumps(m["ground_truth"], indent=1))
+    # Seen: sponge F 1.0, IoU 0.95, centroid 0.2 mm; spill F 0.98 (segmented), centroid 2.7 mm.
+    assert m["ground_truth"]["sponge"]["fscore_5mm"] > 0.9
+    assert m["ground_truth"]["spill"]["fscore_5mm_segmented_surface"] > 0.9
+    assert m["ground_truth"]["spill"]["centroid_error_mm"] < 8.0
+    assert max(m["settle"]["displacement_mm"].values()) < 2.0
