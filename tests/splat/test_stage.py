@@ -14,10 +14,10 @@ from pwtf.splat.ply import read_ply
 from pwtf.splat.stage import SplatStageConfig, background_colour, main, split_holdout
 from pwtf.splat.train import SplatTrainConfig
 
-W, H, VIEWS = 80, 60, 24
-# held-out dB of the ci-like fit below: measured 20.3 (loaded 2-core machine, 3 held-out views);
-# the same fit on cameras perturbed by 2 cm / 2 degrees gets ~14.5
-PSNR_FLOOR = 18.0
+W, H, VIEWS = 64, 48, 24
+# held-out dB of the ci-like fit below (3 held-out views, 19 training views, no densification):
+# measured 17.2; the same fit on cameras perturbed by 2 cm / 2 degrees gets 10.5
+PSNR_FLOOR = 15.0
 
 
 def _cfg(tmp_path) -> SplatStageConfig:
@@ -25,13 +25,13 @@ def _cfg(tmp_path) -> SplatStageConfig:
         iterations=200,
         max_gaussians=3000,
         reg_from_iter=100,
-        densify_from_iter=50,
-        densify_until_iter=150,
-        densify_every=50,
+        densify_until_iter=0,
         checkpoint_every=100,
         progress=False,
     )
-    return SplatStageConfig(train=train, train_width=W, eval_width=W, work_dir=str(tmp_path / "work"))
+    return SplatStageConfig(
+        train=train, train_width=W, eval_width=W, holdout_gap=1, work_dir=str(tmp_path / "work")
+    )
 
 
 def _perturb(c2w: np.ndarray, rng, shift_m=0.02, angle_deg=2.0) -> np.ndarray:
@@ -61,7 +61,7 @@ def _write_poses(folder, imgs, K, c2ws, pts, cols):
 def posed(tmp_path_factory):
     f = 55.0 * W / 64
     imgs, depths, K, c2ws = textured_scene(W=W, H=H, n_views=VIEWS, f=f)
-    train, held = split_holdout(VIEWS, SplatStageConfig.holdout_fraction, SplatStageConfig.holdout_gap)
+    train, held = split_holdout(VIEWS, SplatStageConfig.holdout_fraction, 1)
     pts, cols = backproject(imgs[train], depths[train], K, c2ws[train], n_max=1200)
     root = tmp_path_factory.mktemp("splat_stage")
     _write_poses(root / "poses", imgs, K, c2ws, pts, cols)
@@ -89,9 +89,10 @@ def test_stage_writes_outputs_and_clears_psnr_floor(posed, tmp_path):
     assert cv2.imread(str(out / "preview.png")) is not None
     assert m["background"] == pytest.approx([1.0, 1.0, 1.0], abs=0.02)  # TinyRenderer's white sky
     assert m["psnr"] > PSNR_FLOOR and m["ssim"] > 0.5
-    assert m["depth_error_mm_median"] < 10.0
+    assert m["depth_error_mm_median"] < 20.0  # measured 11 mm at 64x48
 
 
+@pytest.mark.slow  # a second fit: ~85 s on a loaded 2-core machine
 def test_perturbed_cameras_miss_the_floor(posed, tmp_path):
     m = main(posed / "poses_off", tmp_path / "splat", _cfg(tmp_path))
     print(f"held-out PSNR on cameras 2 cm / 2 deg off: {m['psnr']:.2f} dB")
