@@ -291,7 +291,8 @@ def from_points(
 
     Both disc scales start at the mean distance to the 3 nearest neighbours (times
     ``scale_factor``), so the discs roughly tile the point cloud. ``normals`` is "random"
-    (uniform rotations), "up" (+z, for a tabletop) or an (N,3) array.
+    (uniform rotations), "up" (+z, for a tabletop), "pca" (the least-variance direction of the
+    8 nearest points: discs start tangent to the sampled surface) or an (N,3) array.
     """
     from scipy.spatial import cKDTree
 
@@ -310,6 +311,13 @@ def from_points(
     else:
         nn = np.full(1, 0.01)
     log_s = np.log(nn * scale_factor)[:, None].repeat(2, 1)
+    if isinstance(normals, str) and normals == "pca" and n >= 3:
+        _, idx = cKDTree(pts).query(pts, k=min(8, n))
+        nb = pts[idx] - pts[idx].mean(1, keepdims=True)
+        _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", nb, nb))
+        normals = vecs[:, :, 0]  # eigenvector of the smallest eigenvalue
+    elif isinstance(normals, str) and normals == "pca":
+        normals = "up"
     if isinstance(normals, str):
         if normals == "random":
             q = rng.normal(size=(n, 4))
@@ -317,7 +325,7 @@ def from_points(
         elif normals == "up":
             q = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
         else:
-            raise ValueError(f"normals must be 'random', 'up' or an (N,3) array, got {normals!r}")
+            raise ValueError(f"normals must be 'random', 'up', 'pca' or an (N,3) array, got {normals!r}")
     else:
         q = quats_with_normals(normals)
     k_rest = (sh_degree + 1) ** 2 - 1

@@ -61,8 +61,9 @@ class SplatTrainConfig:
     """Opacity of the initial surfels."""
     init_scale_factor: float = 1.0
     """Initial disc scale = this x RMS distance to the 3 nearest initial points."""
-    init_normals: str = "random"
-    """Initial disc orientation: "random" or "up" (+z, tabletops)."""
+    init_normals: str = "pca"
+    """Initial disc orientation: "random", "up" (+z, tabletops) or "pca" (tangent to the points;
+    vs random, 300 steps on a pybullet tabletop: +0.6 dB held-out, median depth error 10.5 -> 6.8 mm)."""
     lr_means: float = 1.6e-3
     """Position LR at step 0, times the scene radius. 10x 3DGS's value (tuned for 30k steps): in
     300-step fits it gained +2.0 dB held-out on a synthetic scene and +0.7 dB on a pybullet one."""

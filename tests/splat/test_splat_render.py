@@ -269,3 +269,17 @@ def test_pixel_boxes_are_conservative(monkeypatch):
     full = render(g, K, C2W, W, H, backend="numba")
     for k in KEYS:
         assert torch.equal(getattr(tight, k), getattr(full, k)), k
+
+
+def test_pca_init_normals_follow_the_surface():
+    rng = np.random.default_rng(0)
+    n_true = np.array([0.3, -0.2, 0.93])
+    n_true /= np.linalg.norm(n_true)
+    a = np.cross(n_true, [1.0, 0, 0])
+    a /= np.linalg.norm(a)
+    b = np.cross(n_true, a)
+    uv = rng.uniform(-0.1, 0.1, (400, 2))
+    pts = uv[:, :1] * a + uv[:, 1:] * b
+    g = from_points(pts, np.full((400, 3), 0.5), normals="pca")
+    cos = np.abs(g.normals.numpy() @ n_true)
+    assert cos.min() > 0.999

@@ -105,7 +105,7 @@ def _cfg(**kw):
     return SplatTrainConfig(**{**base, **kw})
 
 
-PSNR_FLOOR = 15.0  # held-out dB after 200 steps at 64x48 (measured ~17); the init alone gets ~9
+PSNR_FLOOR = 16.0  # held-out dB after 200 steps at 64x48: measured 18.6; init alone 8.5; shuffled cameras 8.3
 
 
 def test_small_fit_reaches_psnr_floor_that_init_misses(scene):
@@ -118,7 +118,7 @@ def test_small_fit_reaches_psnr_floor_that_init_misses(scene):
     print(f"held-out PSNR {res['psnr']:.2f} dB (init {res0['psnr']:.2f}), SSIM {res['ssim']:.3f}, "
           f"median depth error {res['depth_abs_median'] * 1e3:.1f} mm, surfels {len(g)}")  # fmt: skip
     assert res["psnr"] > PSNR_FLOOR > res0["psnr"] + 3
-    assert res["depth_abs_median"] < 0.02 and res["depth_coverage"] > 0.8
+    assert res["depth_abs_median"] < 0.012 and res["depth_coverage"] > 0.8  # measured 6.1 mm
     assert torch.get_num_threads() >= 1 and len(g) > len(s["pts"])  # density control grew it
 
 
