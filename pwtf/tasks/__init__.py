@@ -47,3 +47,4 @@ from pwtf.tasks import water_plant  # noqa: E402,F401,I001
 from pwtf.tasks import play_drum  # noqa: E402,F401,I001
 from pwtf.tasks import lowest_tune  # noqa: E402,F401,I001
 from pwtf.tasks import unplug_charger  # noqa: E402,F401,I001
+from pwtf.tasks import pair_shoes  # noqa: E402,F401,I001

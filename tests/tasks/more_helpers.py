@@ -17,7 +17,11 @@ SEEDS = range(5)
 
 
 def small_textures(monkeypatch) -> None:
-    """Textures at 256 px at most: the layouts and physics are unchanged, generation is 3x faster."""
+    """Textures at 256 px at most: generation is ~3x faster.
+
+    Smaller textures draw fewer random numbers, so each seed's stream shifts: these layouts and
+    physics differ from the full-size worlds of the same seed (still five seeded layouts).
+    """
     from pwtf.synth import objects_more, textures
 
     real = textures.make_texture

@@ -1,0 +1,207 @@
+"""Pair up shoes: "Pair up the shoes".
+
+Two pairs of shoes, a colour per pair; each shoe is a left or a right (mirror-image soles).
+Success: in each pair the two shoes stand upright, point the same way (within
+:data:`YAW_TOL`) and stand side by side with the left shoe on the left: the right shoe's centre
+:data:`SIDE` metres to the left shoe's right, give or take, and level with it (within
+:data:`LEVEL_TOL` along the shoes). Anti-parallel, swapped or mixed pairs fail.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from pwtf.schemas import World
+from pwtf.synth import objects_more as O
+from pwtf.synth import world as W
+from pwtf.tasks import register_task
+from pwtf.tasks.base import Layout, Task
+from pwtf.tasks.more_common import carry_yaws, home_yaw, poses, reach, rot, yaw_of
+from pwtf.tasks.state import SceneState
+
+YAW_TOL = math.radians(20.0)
+SIDE = (0.06, 0.15)
+"""Allowed distance of the right shoe's centre to the right of the left one, metres."""
+SPACING = 0.10
+"""Where the scripted solution puts a shoe beside its partner."""
+LEVEL_TOL = 0.04
+UPRIGHT_TOL = math.radians(20.0)
+REGION = (0.34, 0.9, -0.28, 0.3)
+PAIR_COLOURS = [((0.75, 0.1, 0.1), (0.9, 0.25, 0.2)), ((0.1, 0.3, 0.75), (0.2, 0.45, 0.9))]
+
+
+def _relative(state: SceneState, left: str, right: str) -> tuple[float, float, float]:
+    """(right shoe to the left shoe's right, along the shoes, heading difference)."""
+    a, b = state.objects[left], state.objects[right]
+    local = rot(a.quaternion).T @ (np.asarray(b.position) - np.asarray(a.position))
+    dyaw = math.remainder(yaw_of(b.quaternion) - yaw_of(a.quaternion), 2 * math.pi)
+    return float(-local[1]), float(local[0]), float(dyaw)
+
+
+def _upright(state: SceneState, name: str) -> bool:
+    return rot(state.objects[name].quaternion)[2, 2] > math.cos(UPRIGHT_TOL)
+
+
+@register_task
+class PairShoes(Task):
+    name = "pair_shoes"
+    instruction = "Pair up the shoes"
+
+    def build(self, rng, distractors, assets, keep_out=()) -> Layout:
+        shoes, pairs = [], []
+        for i, (lo, hi) in enumerate(PAIR_COLOURS):
+            length, width = float(rng.uniform(0.14, 0.15)), float(rng.uniform(0.055, 0.06))
+            rgb = rng.uniform(lo, hi)
+            names = [f"shoe_{i}_left", f"shoe_{i}_right"]
+            for name, right in zip(names, (False, True)):
+                shoes.append(O.make_shoe(assets, rng, name, length, width, right, rgb))
+            pairs.append({"left": names[0], "right": names[1], "length": length, "width": width})
+        extra = [W.make_distractor(assets, rng, i) for i in range(distractors)]
+        W.place(rng, shoes + extra, region=REGION, keep_out=keep_out, margin=0.01)
+        goal = {"type": "pair_up", "pairs": pairs}
+        return Layout([s.obj for s in shoes] + [d.obj for d in extra], [], goal)
+
+    @staticmethod
+    def paired(state: SceneState, pair: dict) -> bool:
+        side, along, dyaw = _relative(state, pair["left"], pair["right"])
+        return bool(
+            _upright(state, pair["left"])
+            and _upright(state, pair["right"])
+            and abs(dyaw) < YAW_TOL
+            and SIDE[0] < side < SIDE[1]
+            and abs(along) < LEVEL_TOL
+        )
+
+    def success(self, state: SceneState, goal: dict) -> bool:
+        return all(self.paired(state, pair) for pair in goal["pairs"])
+
+    def progress(self, state: SceneState, goal: dict) -> float:
+        """Mean over pairs: 1 when paired, else closeness to side by side times heading agreement."""
+        if self.success(state, goal):
+            return 1.0
+        scores = []
+        for pair in goal["pairs"]:
+            if self.paired(state, pair):
+                scores.append(1.0)
+                continue
+            side, along, dyaw = _relative(state, pair["left"], pair["right"])
+            err = math.hypot(side - SPACING, along)
+            scores.append(max(0.0, 1.0 - err / 0.25) * (1.0 - abs(dyaw) / math.pi))
+        near = max(reach(state, state.objects[p["right"]].position) for p in goal["pairs"])
+        return float(np.clip(0.1 * near + 0.85 * np.mean(scores), 0.0, 0.95))
+
+    def scripted_solution(self, world: World, state: SceneState | None = None) -> list:
+        """Per pair, carry one shoe beside the other (the side that is free), turned parallel."""
+        from pwtf.sim.robot import Waypoint, down_quat
+
+        goal = world.goal
+        pz = {n: (np.asarray(pos, float), yaw_of(q)) for n, (pos, q) in poses(world, state).items()}
+        sizes = {}
+        for pair in goal["pairs"]:
+            for n in (pair["left"], pair["right"]):
+                sizes[n] = (pair["length"] / 2, pair["width"] / 2)
+        others = [o.name for o in world.objects if o.kind == "movable" and o.name not in sizes]
+        for n in others:
+            sizes[n] = (0.045, 0.045)
+        plan = [Waypoint("open")]
+        # The hand's position and unwrapped yaw as the plan goes (home yaw at the start).
+        cur = {"pos": None, "yaw": home_yaw(world)}
+        if state is not None and state.robot is not None:
+            cur["pos"] = np.asarray(state.robot.ee_position, float)
+
+        def go(pos, yaw, speed=0.15):
+            """Move to ``pos`` turning the hand to ``yaw`` in steps under a radian: a single move
+            slerps the short way round, which can run the wrist into its limit."""
+            pos = np.asarray(pos, float)
+            start = pos if cur["pos"] is None else cur["pos"]
+            n = max(1, math.ceil(abs(yaw - cur["yaw"]) / 1.0))
+            for k in range(1, n + 1):
+                t = k / n
+                q = down_quat(cur["yaw"] + t * (yaw - cur["yaw"]))
+                plan.append(Waypoint("move", tuple(start + t * (pos - start)), q, speed=speed))
+            cur["pos"], cur["yaw"] = pos, yaw
+
+        def free(centre, yaw, name, skip) -> bool:
+            x, y = centre[0], centre[1]
+            if not (0.3 < x < 0.85 and -0.33 < y < 0.35):
+                return False
+            rect = (np.asarray(centre[:2]), yaw, sizes[name])
+            return all(
+                not _overlap(rect, (pz[n][0][:2], pz[n][1], sizes[n]), 0.015) for n in sizes if n not in skip
+            )
+
+        def carry(mover, target, yaw_goal):
+            (mx, my, mz), myaw = pz[mover]
+            g0, g1 = carry_yaws(myaw, yaw_goal, world)
+            gz = mz + 0.027
+            tx, ty = target[0], target[1]
+            go((mx, my, gz + 0.12), g0)
+            go((mx, my, gz), g0, speed=0.06)
+            plan.append(Waypoint("close", force=30.0, steps=90))
+            go((mx, my, gz + 0.12), g0, speed=0.1)
+            go((tx, ty, gz + 0.12), g1)
+            go((tx, ty, gz + 0.004), g1, speed=0.06)
+            plan.append(Waypoint("open", steps=60))
+            go((tx, ty, gz + 0.12), g1, speed=0.1)
+            pz[mover] = (np.array([tx, ty, mz]), yaw_goal)
+
+        for pair in goal["pairs"]:
+            left, right = pair["left"], pair["right"]
+            skip = (left, right)
+            moves = None
+            for keep, mover, sign in ((left, right, -1.0), (right, left, 1.0)):
+                kp, ky = pz[keep]
+                target = kp + rot_z(ky) @ [0.0, sign * SPACING, 0.0]
+                if free(target, ky, mover, skip):
+                    moves = [(mover, target, ky)]
+                    break
+            if moves is None:
+                # Neither side is free: move the left shoe to a spot with room for both, pointing
+                # away from the robot, then the right one beside it.
+                yaw = home_yaw(world)
+                lp = pz[left][0]
+                spots = [
+                    np.array([x, y, lp[2]])
+                    for x in np.arange(0.35, 0.85, 0.025)
+                    for y in np.arange(-0.3, 0.33, 0.025)
+                ]
+                spots.sort(key=lambda q: float(np.hypot(*(q[:2] - lp[:2]))))
+                for q in spots:
+                    r = q + rot_z(yaw) @ [0.0, -SPACING, 0.0]
+                    if free(q, yaw, left, (left,)) and free(r, yaw, right, skip):
+                        moves = [(left, q, yaw), (right, r, yaw)]
+                        break
+            for mover, target, yaw_goal in moves or []:
+                carry(mover, target, yaw_goal)
+        plan.append(Waypoint("wait", steps=60))
+        return plan
+
+
+def rot_z(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _overlap(a, b, margin: float) -> bool:
+    """Do two rectangles (centre, yaw, (half length, half width)) overlap, grown by ``margin``?"""
+
+    def axes(yaw):
+        return [np.array([math.cos(yaw), math.sin(yaw)]), np.array([-math.sin(yaw), math.cos(yaw)])]
+
+    def corners(r):
+        c, yaw, (hl, hw) = r
+        u, v = axes(yaw)
+        return [
+            np.asarray(c) + sx * (hl + margin) * u + sy * (hw + margin) * v
+            for sx in (-1, 1)
+            for sy in (-1, 1)
+        ]
+
+    ca, cb = corners(a), corners(b)
+    for ax in axes(a[1]) + axes(b[1]):
+        pa, pb = [float(c @ ax) for c in ca], [float(c @ ax) for c in cb]
+        if max(pa) < min(pb) or max(pb) < min(pa):
+            return False
+    return True
