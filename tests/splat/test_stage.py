@@ -16,8 +16,8 @@ from pwtf.splat.train import SplatTrainConfig
 
 W, H, VIEWS = 64, 48, 24
 # held-out dB of the ci-like fit below (3 held-out views, 19 training views, no densification):
-# measured 17.2; the same fit on cameras perturbed by 2 cm / 2 degrees gets 10.5
-PSNR_FLOOR = 15.0
+# measured 19.3 (17.2 before PCA initial normals); on cameras 2 cm / 2 degrees off it gets 10.6
+PSNR_FLOOR = 17.0
 
 
 def _cfg(tmp_path) -> SplatStageConfig:
@@ -89,10 +89,10 @@ def test_stage_writes_outputs_and_clears_psnr_floor(posed, tmp_path):
     assert cv2.imread(str(out / "preview.png")) is not None
     assert m["background"] == pytest.approx([1.0, 1.0, 1.0], abs=0.02)  # TinyRenderer's white sky
     assert m["psnr"] > PSNR_FLOOR and m["ssim"] > 0.5
-    assert m["depth_error_mm_median"] < 20.0  # measured 11 mm at 64x48
+    assert m["depth_error_mm_median"] < 15.0  # measured 5.8 mm at 64x48
 
 
-@pytest.mark.slow  # a second fit: ~85 s on a loaded 2-core machine
+@pytest.mark.slow  # a second fit: 35-85 s on a loaded 2-core machine
 def test_perturbed_cameras_miss_the_floor(posed, tmp_path):
     m = main(posed / "poses_off", tmp_path / "splat", _cfg(tmp_path))
     print(f"held-out PSNR on cameras 2 cm / 2 deg off: {m['psnr']:.2f} dB")
