@@ -9,6 +9,7 @@ camera to the wrong side of the scene.
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import cv2
@@ -64,6 +65,18 @@ def _quad(p, x0, x1, y0, y1, tex_id):
     body = p.createMultiBody(baseMass=0, baseVisualShapeIndex=vis, basePosition=[0, 0, 0])
     p.changeVisualShape(body, -1, textureUniqueId=tex_id, rgbaColor=[1, 1, 1, 1])
     return body
+
+
+class _Bound:
+    """pybullet with every call bound to one client: other tests' leftover connections must not
+    receive this scene's bodies (client 0 is not necessarily ours)."""
+
+    def __init__(self, p, cid: int):
+        self._p, self._cid = p, cid
+
+    def __getattr__(self, name):
+        attr = getattr(self._p, name)
+        return functools.partial(attr, physicsClientId=self._cid) if callable(attr) else attr
 
 
 def build_scene(p, spec: boardlib.BoardSpec, folder: Path, seed: int = 0, px_per_m: float = 2400.0):
@@ -130,7 +143,7 @@ def render(
     out_dir.mkdir(parents=True, exist_ok=True)
     cid = p.connect(p.DIRECT)
     try:
-        build_scene(p, spec, out_dir, seed)
+        build_scene(_Bound(p, cid), spec, out_dir, seed)
         f = focal or 0.9 * width
         K = intrinsics(f, f, (width - 1) / 2, (height - 1) / 2)
         bx0, bx1, by0, by1 = spec.extent()
@@ -156,6 +169,7 @@ def render(
                 viewMatrix=pybullet_view_matrix(c2w),
                 projectionMatrix=proj,
                 renderer=p.ER_TINY_RENDERER,
+                physicsClientId=cid,
                 shadow=0,
                 lightDirection=[0.3, 0.2, 1.0],
                 lightAmbientCoeff=0.7,

@@ -25,18 +25,16 @@ def scaled_K(view: View, width: int, height: int) -> np.ndarray:
     return out
 
 
-_HIDDEN: set[tuple[int, int]] = set()
-
-
 def hide_arm(tw) -> None:
     """Make the arm links (base .. link8) invisible, keeping hand and fingers: the paper draws only
     the gripper, and TinyRenderer spends most of its time on the arm's meshes (~4x faster)."""
-    key = (tw.client, tw.robot.body)
-    if key in _HIDDEN:
+    # Remembered on the world itself: pybullet reuses client ids after a disconnect, so a global
+    # (client, body) cache would skip hiding the arm of a later world that got the same ids.
+    if getattr(tw, "_arm_hidden", False):
         return
     for link in range(-1, 8):
         p.changeVisualShape(tw.robot.body, link, rgbaColor=[1, 1, 1, 0], physicsClientId=tw.client)
-    _HIDDEN.add(key)
+    tw._arm_hidden = True
 
 
 def tiny_render(tw, view: View, size: int = 128) -> np.ndarray:
