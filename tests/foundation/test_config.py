@@ -44,3 +44,16 @@ def test_stage_files_hold_only_declared_keys(tmp_path):
 def test_missing_stage_config_names_the_fix(tmp_path):
     with pytest.raises(StageError, match="dvc repro config@"):
         load_stage_config(tmp_path / "scan.yaml", "scan")
+
+
+def test_every_scene_composes_and_names_a_registered_task():
+    from pwtf.config import available
+    from pwtf.tasks import known_tasks
+
+    scenes = available("scene")
+    assert len([s for s in scenes if s.endswith(("_s0", "_s1", "_s2", "_s3", "_s4"))]) == 40
+    for name in scenes:
+        cfg = compose(name, "ci")
+        assert cfg.scene.name == name
+        if cfg.scene.kind == "synthetic":
+            assert cfg.scene.task in known_tasks(), name
