@@ -30,7 +30,7 @@ splat:
   train:
     iterations: 300
     max_gaussians: 6000
-    densify_until_iter: 200
+    densify_until_iter: 0  # the SfM points already exceed the budget: density control has no room
     reg_from_iter: 150
     checkpoint_every: 100
     progress: false
