@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import trimesh
 
 from pwtf import schemas
@@ -13,17 +12,11 @@ from pwtf import schemas
 
 def true_surface(world_json, name: str) -> trimesh.Trimesh | None:
     """GROUND TRUTH: an object's watertight surface in the table frame (None if unknown)."""
-    import pybullet as p
+    from pwtf.mesh.ground_truth import object_surface
 
     world = schemas.load(world_json, schemas.World)
     o = next((o for o in world.objects if o.name == name), None)
-    if o is None or not o.mesh:
-        return None
-    mesh = trimesh.load(Path(world_json).parent / o.mesh, force="mesh")
-    T = np.eye(4)
-    T[:3, :3] = np.array(p.getMatrixFromQuaternion(o.pose.quaternion)).reshape(3, 3)
-    T[:3, 3] = o.pose.position
-    return mesh.apply_transform(T)
+    return None if o is None else object_surface(Path(world_json).parent, o)
 
 
 def segment_metrics(seg, world_json, count: int = 20_000) -> dict:
