@@ -81,6 +81,15 @@ class ScoreConfig:
     off the table: an irreversible result, hence a failure."""
     limit_tolerance_rad: float = 1e-3
     """Joint targets may exceed the URDF limits by this much before the trajectory is refused."""
+    joint_speed: Literal["time_scale", "refuse", "off"] = "time_scale"
+    """The Franka's joint velocity limits (2.175 rad/s for joints 1-4, 2.61 rad/s for 5-7, read from
+    the URDF) applied to the commanded trajectory: 'time_scale' (default) inserts interpolated rows
+    wherever consecutive targets (the first one against the arm's settled start) would move a joint
+    faster, so the path is unchanged and only slower, as a real arm's trajectory generator does;
+    'refuse' rejects such a trajectory as a failure (reason ``joint_speed_limit: ...``), as the arm's
+    reflex would stop it; 'off' replays it as planned."""
+    joint_speed_fraction: float = 1.0
+    """Fraction of the URDF velocity limits the commanded trajectory may use."""
     pose_tolerance_m: float = 0.05
     """world.json must place each twin object within this of the twin's pose (else another scene)."""
     twin_source: Literal["auto", "states", "replay"] = "auto"
@@ -122,7 +131,15 @@ class ScoreConfig:
                 None,
                 "remove them from conf/ (see pwtf/score/execute.py ScoreConfig)",
             )
-        return cls(**data)
+        out = cls(**data)
+        if out.joint_speed not in ("time_scale", "refuse", "off"):
+            raise StageError(
+                STAGE,
+                f"score.joint_speed must be 'time_scale', 'refuse' or 'off', got {out.joint_speed!r}",
+                None,
+                "fix score.joint_speed in conf/",
+            )
+        return out
 
 
 @dataclass
@@ -172,6 +189,10 @@ class ScoreResult:
     grasps: list[dict] = field(default_factory=list)
     max_joint_speed: float = 0.0
     """Largest arm joint speed the trajectory commands, rad/s."""
+    joint_speed: dict[str, Any] = field(default_factory=dict)
+    """How the joint velocity limits were applied: mode, limits, commanded speed before and after
+    time scaling (as a fraction of the limit), rows inserted, the largest speed measured in the
+    simulated execution."""
     timings_s: dict[str, float] = field(default_factory=dict)
     images: list[dict[str, np.ndarray]] = field(default_factory=list, repr=False)
     """Per executed step: {'twin': RGB, 'world': RGB} fidelity renders (not saved in metrics)."""
@@ -215,6 +236,7 @@ class ScoreResult:
             "irreversible": list(self.irreversible),
             "grasps": list(self.grasps),
             "max_joint_speed": self.max_joint_speed,
+            "joint_speed": dict(self.joint_speed),
             "fidelity": {
                 "psnr_mean": self.psnr_mean,
                 "iou_mean": self.iou_mean,
@@ -423,6 +445,64 @@ def check_limits(targets: np.ndarray, robot, tol: float) -> str:
     )
 
 
+def joint_speed_limits(robot) -> np.ndarray:
+    """The arm's joint velocity limits (rad/s) from its URDF (the Franka: 2.175 x 4, 2.61 x 3)."""
+    return np.array(
+        [p.getJointInfo(robot.body, j, physicsClientId=robot.client)[11] for j in range(N_ARM)], float
+    )
+
+
+def commanded_speed_ratio(targets: np.ndarray, start_q, dt: float, vmax: np.ndarray) -> np.ndarray:
+    """Per transition (start -> row 0, row 0 -> row 1, ...): max over joints of commanded speed / limit."""
+    if len(targets) == 0:
+        return np.zeros(0)
+    q = np.vstack([np.asarray(start_q, float)[None, :N_ARM], targets[:, :N_ARM]])
+    return (np.abs(np.diff(q, axis=0)) / dt / vmax).max(axis=1)
+
+
+def speed_violation(targets: np.ndarray, start_q, dt: float, vmax: np.ndarray) -> str:
+    """'' when no commanded transition exceeds ``vmax``, else the first violation as a failure reason."""
+    if len(targets) == 0:
+        return ""
+    q = np.vstack([np.asarray(start_q, float)[None, :N_ARM], targets[:, :N_ARM]])
+    v = np.abs(np.diff(q, axis=0)) / dt
+    bad = v > vmax * (1 + 1e-9)
+    if not bad.any():
+        return ""
+    r, j = map(int, np.argwhere(bad)[0])
+    return (
+        f"joint_speed_limit: row {r}: panda_joint{j + 1} commanded at {v[r, j]:.2f} rad/s, its limit is "
+        f"{vmax[j]:.3f} rad/s ({int(bad.any(1).sum())} of {len(targets)} rows too fast); "
+        f"set score.joint_speed=time_scale to slow the trajectory down instead"
+    )
+
+
+def time_scale(
+    targets: np.ndarray, plan_step: np.ndarray, start_q, dt: float, vmax: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Slow the trajectory down where it is too fast: between consecutive rows (the first one against
+    ``start_q``) that would move a joint faster than ``vmax``, insert ceil(ratio) - 1 rows linearly
+    interpolated in joint space (arm joints; the fingers take the later row's command). The path is
+    unchanged. Returns (targets, plan_step, original) where ``original`` marks the input rows."""
+    ratio = commanded_speed_ratio(targets, start_q, dt, vmax)
+    n = np.maximum(1, np.ceil(ratio - 1e-9)).astype(int)
+    if len(targets) == 0 or n.max() <= 1:
+        return targets, plan_step, np.ones(len(targets), bool)
+    prev = np.vstack([np.asarray(start_q, float)[None, :N_ARM], targets[:-1, :N_ARM]])
+    rows, steps, orig = [], [], []
+    for i, k in enumerate(n):
+        for s in range(1, k):
+            row = targets[i].copy()
+            row[:N_ARM] = prev[i] + (targets[i, :N_ARM] - prev[i]) * (s / k)
+            rows.append(row)
+            steps.append(plan_step[i])
+            orig.append(False)
+        rows.append(targets[i])
+        steps.append(plan_step[i])
+        orig.append(True)
+    return np.asarray(rows), np.asarray(steps, int), np.asarray(orig, bool)
+
+
 # ----------------------------------------------------------------------------- replay
 
 
@@ -438,6 +518,8 @@ class Replayer:
         self.latched: list[float] | None = None
         self.grasps: list[dict] = []
         self.row = 0
+        self.max_speed = np.zeros(N_ARM)
+        """Largest |joint velocity| seen per arm joint after each step, rad/s."""
 
     def _finger_contact_force(self) -> tuple[float, float]:
         out = []
@@ -492,6 +574,8 @@ class Replayer:
                 self._fingers(self.latched, cfg.grasp_force)
         self.lw.step(1)
         self.row += 1
+        v = [s[1] for s in p.getJointStates(robot.body, list(range(N_ARM)), physicsClientId=cid)]
+        np.maximum(self.max_speed, np.abs(v), out=self.max_speed)
 
     def hold(self, row: np.ndarray, step_index: int, n: int) -> None:
         for _ in range(n):
@@ -601,6 +685,16 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
         gt_start = capture(lw)
         twin_start = rename_state(capture(tw.lw), inp.names)
         limits = check_limits(inp.targets, lw.robot, cfg.limit_tolerance_rad)
+        # Joint velocity limits: slow the commanded trajectory down (or refuse it), see ScoreConfig.
+        vmax = joint_speed_limits(lw.robot) * cfg.joint_speed_fraction
+        start_q = lw.robot.arm_q()
+        ratio = commanded_speed_ratio(inp.targets, start_q, inp.dt, vmax)
+        gt_targets, gt_step = inp.targets, inp.plan_step
+        gt_orig = np.ones(len(inp.targets), bool)
+        if not limits and cfg.joint_speed == "time_scale":
+            gt_targets, gt_step, gt_orig = time_scale(inp.targets, inp.plan_step, start_q, inp.dt, vmax)
+        elif not limits and cfg.joint_speed == "refuse":
+            limits = speed_violation(inp.targets, start_q, inp.dt, vmax)
         speeds = (
             np.abs(np.diff(inp.targets[:, :N_ARM], axis=0)) / inp.dt if len(inp.targets) > 1 else np.zeros(1)
         )
@@ -642,6 +736,7 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
         if source == "replay":
             p.restoreState(stateId=tw.state_id, physicsClientId=tw.client)
         t_sim = t_render = 0.0
+        gt_rows_done = 0
         if limits:
             result.reason = limits
         run_steps = [] if limits else [s.index for s in ep.steps]
@@ -650,14 +745,16 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
         error = ""
         try:
             for k in run_steps:
-                rows = np.flatnonzero(inp.plan_step == k)
+                rows = np.flatnonzero(gt_step == k)
                 t1 = time.perf_counter()
-                for r in rows:
-                    gt_replay.step(inp.targets[r], k)
-                    if twin_replay is not None:
+                if twin_replay is not None:
+                    for r in np.flatnonzero(inp.plan_step == k):
                         twin_replay.step(inp.targets[r], k)
-                    result.rows_executed += 1
-                    if cfg.video and views and result.rows_executed % max(cfg.video_every, 1) == 0:
+                for r in rows:
+                    gt_replay.step(gt_targets[r], k)
+                    result.rows_executed += int(gt_orig[r])
+                    gt_rows_done += 1
+                    if cfg.video and views and gt_rows_done % max(cfg.video_every, 1) == 0:
                         t_sim += time.perf_counter() - t1
                         t2 = time.perf_counter()
                         result.frames.append(
@@ -667,7 +764,7 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
                         t1 = time.perf_counter()
                 last = k == run_steps[-1]
                 if last and cfg.settle_steps > 0 and len(rows):
-                    gt_replay.hold(inp.targets[rows[-1]], k, cfg.settle_steps)
+                    gt_replay.hold(gt_targets[rows[-1]], k, cfg.settle_steps)
                 if source == "states":
                     p.restoreState(fileName=str(state_files[run_steps.index(k)]), physicsClientId=tw.client)
                     p.performCollisionDetection(physicsClientId=tw.client)
@@ -713,7 +810,19 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
         except Exception as exc:  # noqa: BLE001 - a trial that crashes is a recorded failure
             error = f"execution_error: {type(exc).__name__}: {exc}"
         result.grasps = gt_replay.grasps
-        if cfg.video and views and result.frames and result.rows_executed % max(cfg.video_every, 1):
+        result.joint_speed = {
+            "mode": cfg.joint_speed,
+            "limits_rad_s": [round(float(v), 4) for v in vmax],
+            "max_commanded_ratio": float(ratio.max()) if ratio.size else 0.0,
+            "rows_too_fast": int((ratio > 1 + 1e-9).sum()),
+            "max_commanded_ratio_scaled": float(
+                commanded_speed_ratio(gt_targets, start_q, inp.dt, vmax).max() if len(gt_targets) else 0.0
+            ),
+            "rows_inserted": int(len(gt_targets) - len(inp.targets)),
+            "max_executed_rad_s": [round(float(v), 4) for v in gt_replay.max_speed],
+            "max_executed_ratio": float((gt_replay.max_speed / vmax).max()),
+        }
+        if cfg.video and views and result.frames and gt_rows_done % max(cfg.video_every, 1):
             result.frames.append(render_rgb_seg(lw, views[video_view], cfg.video_size, cfg.video_show_arm)[0])
         final = result.steps[-1] if result.steps else None
         if cfg.success_when == "final":
