@@ -150,6 +150,45 @@ class Joint:
     """Child link name in the URDF."""
 
 
+@dataclass
+class BreakableJoint:
+    """A fixed connection of the object that lists it (the child) to another object (the parent)
+    that gives way above a pulling force: a plug held in its socket.
+
+    The simulator holds the child at :attr:`pose` in the parent's frame while connected and removes
+    the connection once the pull, averaged over :attr:`filter_steps` simulation steps, exceeds
+    :attr:`break_force` (see :class:`pwtf.synth.world.Breakable`).
+    """
+
+    name: str
+    parent: str
+    """Name of the object (of the same world or twin) the child is held by."""
+    pose: Pose
+    """The child link's frame in the parent link's frame while connected (URDF frames)."""
+    break_force: float
+    """Pull in newtons above which the connection gives way."""
+    axis: list[float] = field(default_factory=list)
+    """Unit direction, parent link frame, along which the pull is measured (child moving that way
+    pulls); empty: the magnitude of the whole force the connection carries."""
+    parent_link: str = ""
+    """Parent URDF link or named part ('' = the parent's base)."""
+    link: str = ""
+    """Child URDF link or named part ('' = the child's base)."""
+    filter_steps: int = 8
+    """Moving average of the pull over this many simulation steps (contact spikes do not break it)."""
+
+    def validate(self):
+        if not self.name or not self.parent:
+            raise ValueError("a breakable joint needs a name and a parent object")
+        where = f"breakable joint '{self.name}'"
+        if not self.break_force > 0:
+            raise ValueError(f"{where}: break_force must be > 0 N, got {self.break_force}")
+        if self.axis and (len(self.axis) != 3 or abs(math.sqrt(sum(a * a for a in self.axis)) - 1) > 1e-3):
+            raise ValueError(f"{where}: axis must be empty or a unit 3-vector, got {self.axis}")
+        if self.filter_steps < 1:
+            raise ValueError(f"{where}: filter_steps must be >= 1")
+
+
 # ----------------------------------------------------------------------------- cameras.json
 
 
@@ -219,6 +258,8 @@ class WorldObject:
     joints: list[Joint] = field(default_factory=list)
     links: dict[str, str] = field(default_factory=dict)
     """Named parts (e.g. 'spacebar') -> URDF link name."""
+    breakable_joints: list[BreakableJoint] = field(default_factory=list)
+    """Connections holding this object to another one until pulled hard enough (a plug)."""
 
 
 @dataclass
@@ -264,6 +305,7 @@ class World:
         names = [o.name for o in self.objects]
         if len(set(names)) != len(names):
             raise ValueError(f"object names are not unique: {names}")
+        check_breakable_parents(self.objects)
 
 
 # ----------------------------------------------------------------------------- scene.json
@@ -324,6 +366,19 @@ class TwinObject:
     """3DGS-style PLY of this object's Gaussians in object-local coordinates (relative)."""
     joints: list[Joint] = field(default_factory=list)
     links: dict[str, str] = field(default_factory=dict)
+    breakable_joints: list[BreakableJoint] = field(default_factory=list)
+
+
+def check_breakable_parents(objects) -> None:
+    """Every breakable joint's parent is another object of the list (ValueError naming it)."""
+    names = {o.name for o in objects}
+    for o in objects:
+        for b in o.breakable_joints:
+            if b.parent == o.name or b.parent not in names:
+                raise ValueError(
+                    f"object '{o.name}': breakable joint '{b.name}': parent must be another object "
+                    f"of the file, got '{b.parent}' (objects: {sorted(names)})"
+                )
 
 
 @dataclass
@@ -338,6 +393,9 @@ class Twin:
     views: list[View] = field(default_factory=list)
     schema: Literal["pwtf.twin"] = "pwtf.twin"
     version: Literal[1] = 1
+
+    def validate(self):
+        check_breakable_parents(self.objects)
 
 
 # ----------------------------------------------------------------------------- episode.json
@@ -365,6 +423,11 @@ class PlanStep:
     timings_s: dict[str, float] = field(default_factory=dict)
     success_in_twin: bool = False
     note: str = ""
+    progress: float = 0.0
+    """The task's progress measure on the twin's state after the step (0 = start, 1 = done)."""
+    events: list[dict[str, Any]] = field(default_factory=list)
+    """Gripper events of the step: grasp trials (close, small lift, held?, critic's confirmation,
+    kept or released) and releases, each a dict with ``kind``."""
 
 
 @dataclass
@@ -380,6 +443,12 @@ class Episode:
     critic_verdict: bool | None = None
     wall_time_s: float = 0.0
     usage: dict[str, float] = field(default_factory=dict)
+    config: dict[str, Any] = field(default_factory=dict)
+    """The planner's settings (:class:`pwtf.plan.mpc.MpcConfig` as a dict), ablation flags included:
+    ``fixed_view``, ``use_subtasks``, ``cem.refit``."""
+    media: dict[str, str] = field(default_factory=dict)
+    """Files beside episode.json: ``video`` (the executed trajectory in the twin), ``prompts``
+    (folder of prompt grids: final CEM iteration PNG, earlier ones JPEG thumbnails)."""
     schema: Literal["pwtf.episode"] = "pwtf.episode"
     version: Literal[1] = 1
 

@@ -45,6 +45,13 @@ class CemConfig:
     """Refit a full covariance (the paper's code) instead of a diagonal one."""
     render_size: int = 128
     """Width = height of the rendered futures, pixels."""
+    refit: bool = True
+    """Refit the Gaussian to the elites after each iteration (CEM). False = the paper's "w/o CEM"
+    ablation: one iteration only (``iterations`` is ignored); the executed action is the mean of
+    that first iteration's selections, without refitting or resampling."""
+    keep_prompts: bool = True
+    """Return each iteration's prompt grid (the scored futures in their groups, picks marked) in
+    :attr:`CemResult.grids`, for the episode record."""
 
     def __post_init__(self):
         if self.samples < 1 or self.group < 1 or self.iterations < 1 or not 0 <= self.scored <= self.samples:
@@ -82,6 +89,59 @@ class CemResult:
     scores: list[dict[str, float]] = field(default_factory=list)
     """Per iteration, when an ``evaluate`` function is given: mean score of all, scored and elite
     futures (diagnostics only; the critic never sees it)."""
+    grids: list[np.ndarray] = field(default_factory=list)
+    """Per iteration (with ``keep_prompts``): the prompt grid, one row per critic call (group),
+    candidates numbered as in the prompt, each group's pick framed in green."""
+
+
+def prompt_grid(groups: list[list[np.ndarray]], picks: list[int], pad: int = 2) -> np.ndarray:
+    """The futures shown to the critic, one row per group, the pick of each row framed in green
+    and every image numbered 1..n as the prompt numbers them (uint8 RGB)."""
+    h, w = groups[0][0].shape[:2]
+    cols = max(len(g) for g in groups)
+    grid = np.full((len(groups) * (h + pad) + pad, cols * (w + pad) + pad, 3), 40, np.uint8)
+    for r, (g, pk) in enumerate(zip(groups, picks)):
+        for c, img in enumerate(g):
+            y, x = pad + r * (h + pad), pad + c * (w + pad)
+            tile = np.array(img[..., :3], np.uint8, copy=True)
+            _digit_label(tile, c + 1)
+            if c == pk:
+                b = max(2, h // 32)
+                tile[:b], tile[-b:], tile[:, :b], tile[:, -b:] = (
+                    (0, 220, 0),
+                    (0, 220, 0),
+                    (0, 220, 0),
+                    (0, 220, 0),
+                )
+            grid[y : y + h, x : x + w] = tile
+    return grid
+
+
+_DIGITS = {  # 3x5 bitmaps
+    "0": "111101101101111",
+    "1": "010110010010111",
+    "2": "111001111100111",
+    "3": "111001111001111",
+    "4": "101101111001001",
+    "5": "111100111001111",
+    "6": "111100111101111",
+    "7": "111001001001001",
+    "8": "111101111101111",
+    "9": "111101111001111",
+}
+
+
+def _digit_label(tile: np.ndarray, n: int) -> None:
+    """Draw ``n`` in white on black in the tile's top-left corner (in place)."""
+    s = max(1, tile.shape[0] // 40)
+    text = str(n)
+    box_h, box_w = 7 * s, (4 * len(text) + 1) * s
+    tile[:box_h, :box_w] = 0
+    for k, ch in enumerate(text):
+        bits = np.array([int(b) for b in _DIGITS[ch]], bool).reshape(5, 3)
+        glyph = np.kron(bits, np.ones((s, s), bool))
+        y, x = s, (1 + 4 * k) * s
+        tile[y : y + 5 * s, x : x + 3 * s][glyph] = 255
 
 
 def sample(
@@ -125,7 +185,8 @@ def cem(
     n_roll = n_trunc = 0
     n_scored = cfg.scored or cfg.samples
     render_all = n_scored >= cfg.samples
-    for it in range(cfg.iterations):
+    grids: list[np.ndarray] = []
+    for it in range(cfg.iterations if cfg.refit else 1):
         actions = sample(rng, mean, cov if cfg.full_covariance else std, cfg.samples, cfg.full_covariance)
         t0 = time.perf_counter()
         results = runner.run(
@@ -146,10 +207,15 @@ def cem(
         picks = critic.pick_best_many(instruction, subtask, images, outcomes=outcomes)
         t["critic"] += time.perf_counter() - t0
         requests.extend(pk.request_hash for pk in picks if pk.request_hash)
-        chosen = [g[min(max(pk.index, 0), len(g) - 1)] for g, pk in zip(groups, picks)]
+        within = [min(max(pk.index, 0), len(g) - 1) for g, pk in zip(groups, picks)]
+        chosen = [g[k] for g, k in zip(groups, within)]
+        if cfg.keep_prompts and images:
+            grids.append(prompt_grid(images, within))
         elites = actions[chosen]
         mean = elites.mean(0)
-        if cfg.full_covariance:
+        if not cfg.refit:
+            std = std.copy()  # w/o CEM: no refit; the record shows the sampling std unchanged
+        elif cfg.full_covariance:
             dev = elites - mean
             cov = dev.T @ dev / max(len(elites), 1) + np.diag(min_std**2)
             std = np.sqrt(np.diag(cov))
@@ -175,4 +241,5 @@ def cem(
         rollouts=n_roll,
         truncated=n_trunc,
         scores=scores,
+        grids=grids,
     )

@@ -13,6 +13,7 @@ step, 240 Hz).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -23,7 +24,7 @@ import numpy as np
 import pybullet as p
 
 from pwtf import schemas
-from pwtf.io import write_json
+from pwtf.io import StageError, atomic_path, write_json
 from pwtf.plan.cem import CemConfig, cem
 from pwtf.schemas import Episode, PlanStep, Twin, World
 from pwtf.sim.actions import ACTION_SCALE, ActionConfig, RolloutResult, execute
@@ -53,6 +54,30 @@ class MpcConfig:
     action: ActionConfig = field(default_factory=ActionConfig)
     warm_start: bool = False
     """Start each step's CEM at the previous executed action (default: zero motion)."""
+    fixed_view: str = ""
+    """'' = the critic chooses each step's view (never the previous one). A view name (e.g.
+    'top', the paper's "w/o views" ablation) renders every step's futures from that view and
+    never asks the critic for a view."""
+    use_subtasks: bool = True
+    """Ask the critic to decompose the instruction into subtasks and which one is current.
+    False = the paper's "w/o subtasks" ablation: the instruction is the only goal (no decompose
+    or current-subtask calls)."""
+    grasp_trials: bool = True
+    """When an executed action closes the open fingers: lift by ``grasp_lift_m``, keep the grasp
+    if the object stays between both fingers and rises with them and the critic confirms,
+    otherwise open the fingers again. Releases (opening on a held object) are checked and the
+    critic asked to confirm. Every trial motion is simulated and lands in the trajectory."""
+    grasp_lift_m: float = 0.03
+    """The grasp trial's lift, metres."""
+    video_view: str = "front"
+    """View of the episode's video of the executed trajectory ('' = no video)."""
+    video_size: int = 192
+    """Video frame width = height, pixels."""
+    video_every: int = 6
+    """One video frame every this many simulation steps (240 Hz)."""
+    prompt_budget_mb: float = 30.0
+    """Prompt grids written beside episode.json stop becoming PNGs (JPEG thumbnails only) once
+    they take this much, so an episode folder stays well under 50 MB."""
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> MpcConfig:
@@ -153,6 +178,123 @@ def _context(tw, render_fn: RenderFn, size: int) -> dict[str, np.ndarray]:
     return {v.name: render_fn(tw, v, size) for v in tw.twin.views}
 
 
+def _held_z(tw, body: int) -> float:
+    from pwtf.tasks.state import base_pose
+
+    return float(base_pose(tw.client, body)[0][2])
+
+
+def grasp_trial(
+    tw, critic, instruction: str, subtask: str, cfg: MpcConfig, render_fn: RenderFn, on_step=None
+):
+    """After an action closed the fingers: lift a little; keep the grasp if it holds and the
+    critic confirms it, else open the fingers (all simulated). Returns (event, rollouts)."""
+    names = tw.lw.names()
+    body = tw.robot.grasped()
+    ev: dict[str, Any] = dict(kind="grasp_trial", object=names.get(body) if body is not None else None)
+    done = []
+    if body is None:
+        ev.update(held=False, confirmed=None, kept=False, why="nothing between both fingers after closing")
+    else:
+        z0 = _held_z(tw, body)
+        lift = execute(tw, None, [0, 0, cfg.grasp_lift_m, 0, 0, 0, 1], cfg.action, on_step)
+        done.append(lift)
+        rise = _held_z(tw, body) - z0
+        holds = tw.robot.grasped() == body and rise >= 0.5 * cfg.grasp_lift_m and not lift.truncated
+        ev.update(held=bool(holds), lift_m=cfg.grasp_lift_m, object_rise_m=float(rise))
+        if holds:
+            views = _context(tw, render_fn, cfg.context_size)
+            conf = critic.confirm_grasp(instruction, subtask, list(views.values()))
+            ev.update(confirmed=bool(conf.yes), request=conf.request_hash, fallback=conf.fallback)
+            ev["kept"] = bool(conf.yes)
+            ev["why"] = "held and confirmed" if conf.yes else "the critic did not confirm the grasp"
+        else:
+            ev.update(confirmed=None, kept=False)
+            ev["why"] = "lost in the lift" if not lift.truncated else f"lift truncated: {lift.reason}"
+    if not ev["kept"]:
+        done.append(execute(tw, None, [0, 0, 0, 0, 0, 0, 0], cfg.action, on_step))  # open again
+    return ev, done
+
+
+def release_check(tw, critic, instruction: str, subtask: str, held: str, cfg: MpcConfig, render_fn: RenderFn):
+    """After an action opened the fingers on a held object: did it leave the gripper, and does
+    the critic confirm the release?"""
+    body = tw.robot.grasped()
+    released = body is None or tw.lw.names().get(body) != held
+    views = _context(tw, render_fn, cfg.context_size)
+    conf = critic.confirm_release(instruction, subtask, list(views.values()))
+    return dict(
+        kind="release",
+        object=held,
+        released=bool(released),
+        confirmed=bool(conf.yes),
+        request=conf.request_hash,
+        fallback=conf.fallback,
+    )
+
+
+class _Recorder:
+    """Video frames of the executed trajectory and the prompt grids, kept under a size budget."""
+
+    def __init__(self, tw, out_dir: Path, cfg: MpcConfig, render_fn: RenderFn):
+        self.tw, self.out_dir, self.cfg, self.render_fn = tw, out_dir, cfg, render_fn
+        self.view = None
+        if cfg.video_view:
+            names = [v.name for v in tw.twin.views]
+            self.view = tw.view(cfg.video_view if cfg.video_view in names else names[0])
+        self.frames: list[np.ndarray] = []
+        self.prompt_bytes = 0
+        self.prompt_dir = out_dir / "prompts"
+        if self.prompt_dir.exists():
+            import shutil
+
+            shutil.rmtree(self.prompt_dir)
+
+    def frame(self) -> None:
+        if self.view is not None:
+            self.frames.append(self.render_fn(self.tw, self.view, self.cfg.video_size))
+
+    def on_step(self, k: int) -> None:
+        if self.view is not None and k % max(1, self.cfg.video_every) == 0:
+            self.frame()
+
+    def prompts(self, step: int, grids: list[np.ndarray]) -> list[str]:
+        """Final iteration as PNG (JPEG once over budget), earlier ones as small JPEG thumbnails."""
+        from PIL import Image
+
+        self.prompt_dir.mkdir(parents=True, exist_ok=True)
+        out = []
+        for it, g in enumerate(grids):
+            img = Image.fromarray(g)
+            final = it == len(grids) - 1
+            if final and self.prompt_bytes < self.cfg.prompt_budget_mb * 1e6:
+                path = self.prompt_dir / f"step_{step:03d}_iter_{it}.png"
+                img.save(path, optimize=False, compress_level=6)
+            else:
+                path = self.prompt_dir / f"step_{step:03d}_iter_{it}.jpg"
+                scale = min(1.0, 480 / max(img.size))
+                if scale < 1:
+                    img = img.resize((max(1, int(img.width * scale)), max(1, int(img.height * scale))))
+                img.save(path, quality=70)
+            self.prompt_bytes += path.stat().st_size
+            out.append(path.name)
+        return out
+
+    def write_video(self) -> str:
+        if not self.frames:
+            return ""
+        from pwtf.score.media import video
+
+        enc = video(self.frames, fps=240 / max(1, self.cfg.video_every))
+        if enc is None:
+            return ""
+        data, mime = enc
+        name = "trajectory.mp4" if mime == "video/mp4" else "trajectory.gif"
+        with atomic_path(self.out_dir / name, "plan") as tmp:
+            tmp.write_bytes(data)
+        return name
+
+
 def run_episode(
     twin_json,
     critic,
@@ -169,8 +311,9 @@ def run_episode(
     """Plan and execute in the twin until the task's success criterion holds or the budget ends.
 
     ``task`` is a :class:`pwtf.tasks.Task`, ``goal`` its goal specification, ``names`` the
-    twin -> goal name map (identity by default). Writes episode.json, actions.json and
-    trajectory.json under ``out_dir`` and returns the episode.
+    twin -> goal name map (identity by default). Writes episode.json, actions.json,
+    trajectory.json, the video of the executed trajectory and the prompt grids under ``out_dir``
+    and returns the episode.
     """
     from pwtf.twin.load import load
 
@@ -182,47 +325,67 @@ def run_episode(
     t_start = time.perf_counter()
     rng = np.random.default_rng(cfg.seed)
     tw = load(twin_json)
+    views = [v.name for v in tw.twin.views]
+    if cfg.fixed_view and cfg.fixed_view not in views:
+        tw.close()
+        raise StageError(
+            "plan",
+            f"plan.mpc.fixed_view={cfg.fixed_view!r} is not a view of the twin",
+            twin_json,
+            f"use one of {views}, or '' to let the critic choose",
+        )
     runner = make_runner(twin_json, cfg.workers, cfg.action, render_fn, cfg.start_method)
     states_dir = out_dir / "states"
+    rec = _Recorder(tw, out_dir, cfg, render_fn)
     steps: list[PlanStep] = []
     executed: list[dict] = []
     trajectory: list[list[float]] = []
     traj_step: list[int] = []
     success = False
+    closed = False
     try:
         p.restoreState(stateId=tw.state_id, physicsClientId=tw.client)
         state_file = save_state_file(tw, states_dir / "state_000.bullet")
-        views = [v.name for v in tw.twin.views]
         ctx = _context(tw, render_fn, cfg.context_size)
-        dec = critic.decompose(instruction, list(ctx.values()))
-        subtasks = list(dec.items) or [instruction]
+        rec.frame()
+        dec = critic.decompose(instruction, list(ctx.values())) if cfg.use_subtasks else None
+        subtasks = (list(dec.items) or [instruction]) if dec is not None else [instruction]
         prev_view: str | None = None
         prev_action = None
         for k in range(cfg.max_steps):
             if cfg.time_budget_s and time.perf_counter() - t_start > cfg.time_budget_s:
                 break
             timings: dict[str, float] = {}
-            requests = [dec.request_hash] if k == 0 and dec.request_hash else []
+            requests = [dec.request_hash] if k == 0 and dec is not None and dec.request_hash else []
             t0 = time.perf_counter()
             if k > 0:
                 ctx = _context(tw, render_fn, cfg.context_size)
             timings["context_render"] = time.perf_counter() - t0
             t0 = time.perf_counter()
-            st = critic.current_subtask(instruction, subtasks, list(ctx.values()))
-            subtask = subtasks[min(max(st.index, 0), len(subtasks) - 1)]
-            forbidden = prev_view if len(views) > 1 else None
-            vc = critic.choose_view(instruction, subtask, ctx, forbidden=forbidden)
-            view_name = (
-                vc.name
-                if vc.name in views and vc.name != forbidden
-                else next(v for v in views if v != forbidden)
-            )
+            if cfg.use_subtasks and len(subtasks) > 1:
+                st = critic.current_subtask(instruction, subtasks, list(ctx.values()))
+                requests += [st.request_hash] if st.request_hash else []
+                subtask = subtasks[min(max(st.index, 0), len(subtasks) - 1)]
+            else:
+                subtask = subtasks[0]
+            if cfg.fixed_view:
+                view_name = cfg.fixed_view
+            else:
+                forbidden = prev_view if len(views) > 1 else None
+                vc = critic.choose_view(instruction, subtask, ctx, forbidden=forbidden)
+                requests += [vc.request_hash] if vc.request_hash else []
+                view_name = (
+                    vc.name
+                    if vc.name in views and vc.name != forbidden
+                    else next(v for v in views if v != forbidden)
+                )
             timings["choose"] = time.perf_counter() - t0
-            requests += [r.request_hash for r in (st, vc) if r.request_hash]
+            held_body = tw.robot.grasped()
+            held = tw.lw.names().get(held_body) if held_body is not None else None
             init = prev_action if (cfg.warm_start and prev_action is not None) else None
             if init is None:
                 init = np.zeros(7)
-                init[6] = 1.0 if tw.robot.gripper_width() < 0.07 and tw.robot.grasped() is not None else 0.0
+                init[6] = 1.0 if closed and held is not None else 0.0
             res = cem(
                 runner, state_file, critic, instruction, subtask, tw.view(view_name), cfg.cem, rng, init
             )
@@ -231,11 +394,26 @@ def run_episode(
             # Execute the final mean from the same state the rollouts started from.
             t0 = time.perf_counter()
             p.restoreState(fileName=str(state_file), physicsClientId=tw.client)
-            done = execute(tw, None, res.action, cfg.action)
+            done = execute(tw, None, res.action, cfg.action, rec.on_step)
             timings["execute"] = time.perf_counter() - t0
+            motions = [done]
+            events: list[dict[str, Any]] = []
+            cmd_closed = bool(res.action[6] >= 0.5)
+            t0 = time.perf_counter()
+            if cmd_closed and not closed and cfg.grasp_trials:
+                ev, extra = grasp_trial(tw, critic, instruction, subtask, cfg, render_fn, rec.on_step)
+                events.append(ev)
+                motions += extra
+                cmd_closed = bool(ev["kept"])
+            elif not cmd_closed and closed and held is not None and cfg.grasp_trials:
+                events.append(release_check(tw, critic, instruction, subtask, held, cfg, render_fn))
+            timings["gripper_events"] = time.perf_counter() - t0
+            requests += [e["request"] for e in events if e.get("request")]
+            closed = cmd_closed
             state_file = save_state_file(tw, states_dir / f"state_{k + 1:03d}.bullet")
-            trajectory += done.trajectory
-            traj_step += [k] * len(done.trajectory)
+            for m in motions:
+                trajectory += m.trajectory
+                traj_step += [k] * len(m.trajectory)
             twin_state = rename_state(capture(tw.lw), names)
             success = bool(task.success(twin_state, goal))
             progress = float(task.progress(twin_state, goal))
@@ -248,11 +426,17 @@ def run_episode(
                     reason=done.reason,
                     grasped=done.grasped,
                     progress_in_twin=progress,
+                    events=events,
                 )
             )
             note = f"progress_in_twin={progress:.4f} rollouts={res.rollouts} truncated={res.truncated}"
             if done.truncated:
                 note += f" executed_truncated={done.reason}"
+            for e in events:
+                note += f" {e['kind']}:" + ("kept" if e.get("kept") or e.get("released") else "no")
+            t0 = time.perf_counter()
+            prompt_files = rec.prompts(k, res.grids)
+            timings["record_prompts"] = time.perf_counter() - t0
             steps.append(
                 PlanStep(
                     index=k,
@@ -263,7 +447,9 @@ def run_episode(
                     requests=requests + res.requests,
                     timings_s=timings,
                     success_in_twin=success,
-                    note=note,
+                    note=note + (f" prompts={','.join(prompt_files)}" if prompt_files else ""),
+                    progress=progress,
+                    events=events,
                 )
             )
             prev_view, prev_action = view_name, res.action
@@ -271,8 +457,14 @@ def run_episode(
                 break
     finally:
         runner.close()
-        tw.close()
+        try:
+            video_name = rec.write_video()
+        finally:
+            tw.close()
     usage = {k: float(v) for k, v in critic.usage().items()}
+    media = {"prompts": "prompts"} if rec.prompt_dir.is_dir() else {}
+    if video_name:
+        media["video"] = video_name
     episode = Episode(
         scene=scene,
         method=method,
@@ -284,6 +476,8 @@ def run_episode(
         success_in_twin=success,
         wall_time_s=time.perf_counter() - t_start,
         usage=usage,
+        config=dataclasses.asdict(cfg),
+        media=media,
     )
     schemas.save(out_dir / "episode.json", episode, stage="plan")
     write_json(

@@ -141,11 +141,12 @@ def static_bodies(tw) -> set[int]:
     return {tw.lw.bodies[o.name] for o in tw.lw.world.objects if o.kind == "static"}
 
 
-def execute(tw, state_id: int | None, action, cfg: ActionConfig | None = None) -> RolloutResult:
+def execute(tw, state_id: int | None, action, cfg: ActionConfig | None = None, on_step=None) -> RolloutResult:
     """Simulate ``action`` in twin world ``tw`` from pybullet state ``state_id``.
 
     ``state_id`` None continues from the current simulator state. The world is left in the state
-    after the action, so an executed action can be saved with ``p.saveState``.
+    after the action, so an executed action can be saved with ``p.saveState``. ``on_step(k)`` is
+    called after simulation step k (1-based), e.g. to record video frames.
     """
     cfg = cfg or ActionConfig()
     cid = tw.client
@@ -191,6 +192,8 @@ def execute(tw, state_id: int | None, action, cfg: ActionConfig | None = None) -
         )
         tw.lw.step(1)
         steps += 1
+        if on_step is not None:
+            on_step(k)
         traj.append([float(v) for v in q] + [finger, finger])
         if k % cfg.check_every == 0 or k == total:
             reason = _check(tw, cfg, static)
