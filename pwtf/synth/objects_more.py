@@ -13,7 +13,7 @@ import math
 import numpy as np
 import trimesh
 
-from pwtf.schemas import Physics, Pose, WorldObject
+from pwtf.schemas import BreakableJoint, Physics, Pose, WorldObject
 from pwtf.synth import meshes as M
 from pwtf.synth.textures import make_texture
 from pwtf.synth.world import AssetWriter, Placed, draw_physics
@@ -376,14 +376,27 @@ def place_bars(base: WorldObject, bars: list[WorldObject], info: dict) -> None:
 # ----------------------------------------------------------------------------- unplug charger
 
 
+PLUG_BREAK_FORCE = 15.0
+"""Pull (N) out of the socket at which the charger comes out. ~25x the charger's weight (0.04-0.07
+kg), so neither gravity nor a finger brushing it unseats it, and well under what a Franka grasp
+holds: the fingertips' friction (2.0 x the charger's 0.7-0.9) under the score stage's
+force-stopped 20 N grasp holds ~2 x 20 x 1.4 = 56 N (the planner's 40 N grasp twice that).
+Wall sockets need roughly 10-40 N to withdraw a plug."""
+
+SEAT_GAP = 0.0005
+"""The plugged-in charger's core floats this far above the recess floor (held by its joint, not
+resting on the strip, so the joint carries the charger's whole weight and no contact fights it)."""
+
+
 def make_power_strip(
     assets: AssetWriter, rng: np.random.Generator, name: str = "power_strip", plug_name: str = "charger"
 ) -> tuple[Placed, Placed, dict]:
     """A power strip (static) with a socket recess, and a charger plugged into it (movable).
 
-    The charger's core sits in the recess (2 mm clearance a side), so it only comes out by being
-    lifted; nothing holds it there but gravity and the recess walls (no break-away force: the
-    world has no hook for one, see :mod:`pwtf.tasks.unplug_charger`).
+    The charger's core sits in the recess (2 mm clearance a side, :data:`SEAT_GAP` above its
+    floor) and is held there by a :class:`pwtf.schemas.BreakableJoint` to the strip that gives
+    way when pulled out with more than :data:`PLUG_BREAK_FORCE` (see
+    :mod:`pwtf.tasks.unplug_charger`); ``info["seat"]`` is the charger's pose in the strip frame.
     """
     lx, ly, lz = float(rng.uniform(0.24, 0.28)), float(rng.uniform(0.06, 0.07)), 0.035
     n, depth, hole = 4, 0.012, 0.015
@@ -431,7 +444,17 @@ def make_power_strip(
         collision=[core, brick],
         surface=M.boxes_mesh([core, brick]),
     )
+    plug.breakable_joints = [
+        BreakableJoint(
+            name="socket",
+            parent=name,
+            pose=Pose([px, 0.0, floor + SEAT_GAP]),
+            break_force=PLUG_BREAK_FORCE,
+            axis=[0.0, 0.0, 1.0],
+        )
+    ]
     info = {
+        "seat": [px, 0.0, floor + SEAT_GAP],
         "socket_offset": [px, 0.0, floor],
         "socket_depth": depth,
         "grip_height": depth + 0.001 + ch / 2,

@@ -11,6 +11,7 @@ placeholder masses that :func:`build_world` replaces.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,7 +22,7 @@ import trimesh
 
 from pwtf import board as board_mod
 from pwtf.io import StageError
-from pwtf.schemas import Joint, Physics, Pose, World, WorldObject
+from pwtf.schemas import BreakableJoint, Joint, Physics, Pose, World, WorldObject
 from pwtf.synth import meshes as M
 from pwtf.synth.textures import make_texture, save_png
 
@@ -391,6 +392,141 @@ class Spring:
     rest: float
 
 
+SEAT_TOLERANCE = (0.001, 0.05)
+"""A breakable joint's child within this distance (m) and angle (rad) of its connected pose is
+seated: after an outside change of state (``restoreState``, a reset pose) it is connected again."""
+
+MAX_FORCE_FACTOR = 20.0
+"""A breakable joint's constraint may apply up to this multiple of its break force (it must be able
+to carry more than the break force, or it would yield instead of breaking)."""
+
+
+@dataclass
+class Breakable:
+    """A :class:`pwtf.schemas.BreakableJoint` in a loaded world: a pybullet ``JOINT_FIXED``
+    constraint while connected, removed once the pull, averaged over ``spec.filter_steps`` steps,
+    exceeds ``spec.break_force``.
+
+    The pull is the force the constraint carries to hold the child, projected on ``spec.axis``
+    (parent frame; a push into the socket or sideways does not count), or its magnitude without an
+    axis. Once broken it stays broken while the simulation runs: a plug dropped back into its socket
+    is not plugged in again. pybullet's saved states do not hold user constraints, so before each
+    step the child's state is compared with the one after the last step; when something outside
+    the simulation changed it (``restoreState``, ``resetBasePositionAndOrientation``) the joint is
+    re-derived from geometry: connected if the child is seated (:data:`SEAT_TOLERANCE`), else not.
+    """
+
+    key: str
+    """'child/name'."""
+    spec: BreakableJoint
+    parent: tuple[int, int]
+    """(body, link index; -1 = base) of the parent."""
+    child: tuple[int, int]
+    constraint: int | None = None
+    broke_at: int | None = None
+    """:attr:`LoadedWorld.step_count` at the step whose pull broke it (None: not broken by a pull)."""
+    pull: float = 0.0
+    """The averaged pull after the last step, newtons."""
+    history: deque = field(default_factory=deque)
+    last: tuple | None = None
+
+    @property
+    def connected(self) -> bool:
+        return self.constraint is not None
+
+    def _link_pose(self, cid: int, body: int, link: int):
+        if link < 0:
+            pos, quat = p.getBasePositionAndOrientation(body, physicsClientId=cid)
+            inertial = p.getDynamicsInfo(body, -1, physicsClientId=cid)[3:5]
+            return p.multiplyTransforms(pos, quat, *p.invertTransform(*inertial))
+        s = p.getLinkState(body, link, computeForwardKinematics=True, physicsClientId=cid)
+        return s[4], s[5]
+
+    def _signature(self, cid: int) -> tuple:
+        out = []
+        for body, link in (self.child, self.parent):
+            if link < 0:
+                pos, quat = p.getBasePositionAndOrientation(body, physicsClientId=cid)
+                vel = p.getBaseVelocity(body, physicsClientId=cid)
+            else:
+                s = p.getLinkState(body, link, computeLinkVelocity=True, physicsClientId=cid)
+                pos, quat, vel = s[0], s[1], (s[6], s[7])
+            out += [*pos, *quat, *vel[0], *vel[1]]
+        return tuple(out)
+
+    def seat_error(self, cid: int) -> tuple[float, float]:
+        """(distance m, angle rad) of the child from its connected pose."""
+        ppos, pquat = self._link_pose(cid, *self.parent)
+        want = p.multiplyTransforms(ppos, pquat, self.spec.pose.position, self.spec.pose.quaternion)
+        cpos, cquat = self._link_pose(cid, *self.child)
+        dpos, dquat = p.multiplyTransforms(*p.invertTransform(*want), cpos, cquat)
+        return float(np.linalg.norm(dpos)), 2 * math.acos(min(1.0, abs(dquat[3])))
+
+    def _frame(self, cid: int, body: int, link: int, pos, quat):
+        """A pose in a link's URDF frame as a pose in its centre-of-mass frame (what pybullet wants)."""
+        inertial = p.getDynamicsInfo(body, link, physicsClientId=cid)[3:5]
+        return p.multiplyTransforms(*p.invertTransform(*inertial), pos, quat)
+
+    def connect(self, cid: int) -> None:
+        if self.constraint is not None:
+            return
+        ppos, pquat = self._frame(cid, *self.parent, self.spec.pose.position, self.spec.pose.quaternion)
+        cpos, cquat = self._frame(cid, *self.child, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0])
+        self.constraint = p.createConstraint(
+            self.parent[0],
+            self.parent[1],
+            self.child[0],
+            self.child[1],
+            p.JOINT_FIXED,
+            [0.0, 0.0, 0.0],
+            ppos,
+            cpos,
+            parentFrameOrientation=pquat,
+            childFrameOrientation=cquat,
+            physicsClientId=cid,
+        )
+        p.changeConstraint(
+            self.constraint, maxForce=MAX_FORCE_FACTOR * self.spec.break_force, physicsClientId=cid
+        )
+
+    def disconnect(self, cid: int) -> None:
+        if self.constraint is not None:
+            p.removeConstraint(self.constraint, physicsClientId=cid)
+            self.constraint = None
+
+    def sync(self, cid: int) -> None:
+        """Connected if and only if the child is seated (at load, after an outside change)."""
+        dist, ang = self.seat_error(cid)
+        if dist <= SEAT_TOLERANCE[0] and ang <= SEAT_TOLERANCE[1]:
+            self.connect(cid)
+        else:
+            self.disconnect(cid)
+        self.history = deque([0.0] * self.spec.filter_steps, maxlen=self.spec.filter_steps)
+        self.pull = 0.0
+        self.last = self._signature(cid)
+
+    def before_step(self, cid: int) -> None:
+        if self.last is None or self._signature(cid) != self.last:
+            self.sync(cid)
+
+    def after_step(self, cid: int, step: int) -> None:
+        if self.constraint is not None:
+            force = np.asarray(p.getConstraintState(self.constraint, physicsClientId=cid)[:3])
+            if self.spec.axis:
+                _, pquat = self._link_pose(cid, *self.parent)
+                axis = np.asarray(p.getMatrixFromQuaternion(pquat)).reshape(3, 3) @ self.spec.axis
+                # The constraint reports the force the child pulls on it with (world frame).
+                value = float(force @ axis)
+            else:
+                value = float(np.linalg.norm(force))
+            self.history.append(value)
+            self.pull = float(np.mean(self.history))
+            if self.pull > self.spec.break_force:
+                self.disconnect(cid)
+                self.broke_at = step
+        self.last = self._signature(cid)
+
+
 @dataclass
 class LoadedWorld:
     """A world in a pybullet client: body ids and joint indices by name."""
@@ -403,6 +539,10 @@ class LoadedWorld:
     links: dict[str, tuple[int, int]] = field(default_factory=dict)
     """'object/part' -> (body id, link index)."""
     springs: list[Spring] = field(default_factory=list)
+    breakables: dict[str, Breakable] = field(default_factory=dict)
+    """'child/name' -> a breakable joint (a plug in its socket)."""
+    step_count: int = 0
+    """Simulation steps taken through :meth:`step` since loading."""
     robot: object | None = None
     """A :class:`pwtf.sim.robot.Franka` when loaded with ``robot=True``."""
 
@@ -413,10 +553,20 @@ class LoadedWorld:
         return out
 
     def step(self, n: int = 1) -> None:
-        """Advance the simulation, applying the joint springs before every step."""
+        """Advance the simulation, applying the joint springs before every step and breaking the
+        breakable joints pulled too hard after it."""
         for _ in range(n):
             apply_springs(self)
+            for b in self.breakables.values():
+                b.before_step(self.client)
             p.stepSimulation(physicsClientId=self.client)
+            self.step_count += 1
+            for b in self.breakables.values():
+                b.after_step(self.client, self.step_count)
+
+    def broken(self) -> dict[str, int | None]:
+        """'child/name' -> the step count at which a pull broke it, None while it was not."""
+        return {k: b.broke_at for k, b in self.breakables.items()}
 
 
 def apply_springs(lw: LoadedWorld) -> None:
@@ -516,11 +666,40 @@ def build_world(
                 p.setJointMotorControl2(body, j, p.VELOCITY_CONTROL, force=0, physicsClientId=client)
                 lw.springs.append(Spring(body, j, jt.stiffness, jt.damping, jt.rest))
                 p.resetJointState(body, j, min(max(jt.rest, jt.lower), jt.upper), physicsClientId=client)
+    for o in world.objects:
+        for bj in o.breakable_joints:
+            lw.breakables[f"{o.name}/{bj.name}"] = Breakable(
+                f"{o.name}/{bj.name}",
+                bj,
+                _link_of(lw, world, bj.parent, bj.parent_link, base_dir),
+                _link_of(lw, world, o.name, bj.link, base_dir),
+            )
+    for b in lw.breakables.values():
+        b.sync(client)
     if robot:
         from pwtf.sim.robot import Franka
 
         lw.robot = Franka(client, world.robot, step=lw.step)
     return lw
+
+
+def _link_of(lw: LoadedWorld, world: World, obj: str, link: str, base_dir: Path) -> tuple[int, int]:
+    """(body, link index) of an object's link or named part ('' = base), or a StageError."""
+    if obj not in lw.bodies:
+        raise StageError(
+            "world",
+            f"breakable joint: object '{obj}' is not in the world (objects: {sorted(lw.bodies)})",
+            None,
+            "name an existing object as the breakable joint's parent",
+        )
+    if not link:
+        return lw.bodies[obj], -1
+    if f"{obj}/{link}" not in lw.links:
+        urdf = next(o.urdf for o in world.objects if o.name == obj)
+        raise StageError(
+            "world", f"breakable joint: object '{obj}' has no link or part '{link}'", base_dir / urdf
+        )
+    return lw.links[f"{obj}/{link}"]
 
 
 def _apply_textures(client: int, body: int, folder: Path) -> None:

@@ -1,14 +1,18 @@
 """Unplug charger: "Unplug the charger".
 
-The power strip is static; the charger is a free body whose core sits in the strip's socket
-recess. Success: the charger is out of the socket by a distance, its core's bottom at least
-:data:`OUT_HEIGHT` above the strip's top, or the charger moved :data:`OUT_SIDE` sideways from the
-socket (set down elsewhere).
+The power strip is static; the charger's core sits in the strip's socket recess, held there by a
+breakable joint to the strip (:class:`pwtf.schemas.BreakableJoint` in world.json, simulated by
+:class:`pwtf.synth.world.Breakable`): a fixed connection that gives way once the pull out of the
+socket (along the strip's up axis, averaged over 8 simulation steps) exceeds
+:data:`pwtf.synth.objects_more.PLUG_BREAK_FORCE` (15 N). Gravity, pushes into the socket or
+sideways, and brief contact spikes do not unplug it; a grasp pulling up does (a Franka grasp holds
+~60 N at the score stage's 20 N finger force, measured). Once out it stays out: dropped back into
+the recess it is not plugged in again. :meth:`pwtf.synth.world.LoadedWorld.broken` gives the step
+at which it broke. The ground-truth twin carries the same joint.
 
-Not modelled: a socket's holding force. A break-away constraint (removed once the measured
-pull exceeds a threshold) needs a per-step hook in :class:`pwtf.synth.world.LoadedWorld`, and
-world.json has no field to describe one (Joint has springs only); here the recess walls and
-gravity are all that keep the charger in, so a pull straight up is what unplugs it.
+Success (unchanged by the joint): the charger is out of the socket by a distance, its core's bottom
+at least :data:`OUT_HEIGHT` above the strip's top, or the charger moved :data:`OUT_SIDE` sideways
+from the socket (set down elsewhere).
 """
 
 from __future__ import annotations
@@ -40,8 +44,9 @@ class UnplugCharger(Task):
         W.place(rng, [strip] + extra, keep_out=keep_out, margin=0.03)
         x, y, _ = strip.obj.pose.position
         strip.obj.pose = Pose([x, y, 0.0], strip.obj.pose.quaternion)
-        seat = point([x, y, 0.0], strip.obj.pose.quaternion, info["socket_offset"])
-        plug.obj.pose = Pose([float(v) for v in seat + [0, 0, 0.001]], list(strip.obj.pose.quaternion))
+        # Exactly at its joint's connected pose: the joint holds it from the first step.
+        seat = point([x, y, 0.0], strip.obj.pose.quaternion, info["seat"])
+        plug.obj.pose = Pose([float(v) for v in seat], list(strip.obj.pose.quaternion))
         goal = {"type": "unplug", "object": "charger", "socket_of": "power_strip", **info}
         return Layout([strip.obj, plug.obj] + [d.obj for d in extra], [], goal)
 

@@ -4,7 +4,8 @@ What is copied and what is not:
 
 * **copied**: every object's URDF and mesh/texture files (into ``out_dir/objects/<name>/``, so the
   twin folder is self-contained and loads after being moved), base poses, the true joints (axes,
-  limits, springs) and named links, the robot spec.
+  limits, springs), the breakable joints (a plug's hold and its break force) and named links, the
+  robot spec.
 * **not copied**: the per-seed physical parameters of world.json. A reconstruction cannot measure
   them either, so the twin estimates them the same way a reconstruction would: mass = volume of
   the object's watertight surface mesh x :attr:`GtTwinConfig.density` (convex hull when the mesh is
@@ -182,6 +183,10 @@ def export_ground_truth_twin(world_json, out_dir, scene: str, cfg: GtTwinConfig 
                     lateral_friction=cfg.friction,
                     joints=[schemas.Joint(**schemas.to_dict(j)) for j in o.joints],
                     links=dict(o.links),
+                    breakable_joints=[
+                        schemas.from_dict(schemas.BreakableJoint, schemas.to_dict(b))
+                        for b in o.breakable_joints
+                    ],
                 )
             )
         twin = Twin(

@@ -1,4 +1,4 @@
-"""Load a twin.json into pybullet: objects, sprung joints, the Franka, settled.
+"""Load a twin.json into pybullet: objects, sprung and breakable joints, the Franka, settled.
 
 The twin is turned into an in-memory :class:`pwtf.schemas.World` whose physics are the twin's
 estimates and handed to :func:`pwtf.synth.world.build_world`, so the ground-truth world and the
@@ -71,6 +71,7 @@ def twin_as_world(twin: Twin) -> World:
                 physics=Physics(mass=o.mass if o.movable else 0.0, lateral_friction=o.lateral_friction),
                 joints=list(o.joints),
                 links=dict(o.links),
+                breakable_joints=list(o.breakable_joints),
             )
         )
     if twin.background_urdf:

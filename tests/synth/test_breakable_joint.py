@@ -1,0 +1,181 @@
+"""Breakable joints in world.json: schema validation, holding, breaking, and pybullet state resets."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from pwtf import schemas
+from pwtf.io import StageError
+from pwtf.schemas import BoardInfo, BreakableJoint, Physics, Pose, RobotSpec, SchemaError, World, WorldObject
+from pwtf.synth import world as W
+
+BOX = """<?xml version="1.0"?>
+<robot name="{name}">
+  <link name="{name}">
+    <inertial><origin xyz="{com}"/><mass value="1"/>
+      <inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial>
+    <collision><origin xyz="0 0 0"/><geometry><box size="{size}"/></geometry></collision>
+  </link>
+</robot>
+"""
+
+HELD_AT = [0.0, 0.0, 0.1]
+"""The child's pose in the parent's frame: 10 cm above the block, in the air (no contact)."""
+
+
+def world(tmp_path, break_force=10.0, axis=(0.0, 0.0, 1.0), filter_steps=8) -> World:
+    # The child's centre of mass is off its URDF origin: the constraint frames must account for it.
+    (tmp_path / "block.urdf").write_text(BOX.format(name="block", com="0 0 0", size="0.1 0.1 0.04"))
+    (tmp_path / "plug.urdf").write_text(BOX.format(name="plug", com="0.005 0 0.01", size="0.02 0.02 0.02"))
+    joint = BreakableJoint(
+        "socket", "block", Pose(list(HELD_AT)), break_force, list(axis), filter_steps=filter_steps
+    )
+    return World(
+        task="",
+        seed=0,
+        instruction="",
+        objects=[
+            WorldObject("block", "static", "static", "block.urdf", Pose([0.3, 0.1, 0.02]), Physics(0.0)),
+            WorldObject(
+                "plug",
+                "movable",
+                "movable",
+                "plug.urdf",
+                Pose([0.3, 0.1, 0.12]),
+                Physics(0.05),
+                breakable_joints=[joint],
+            ),
+        ],
+        robot=RobotSpec(),
+        board=BoardInfo(0, 0, 0.0),
+    )
+
+
+@pytest.fixture
+def client():
+    cid = W.new_client()
+    yield cid
+    p.disconnect(cid)
+
+
+def push(lw, force, steps, until_broken=False):
+    body = lw.bodies["plug"]
+    for _ in range(steps):
+        if until_broken and not lw.breakables["plug/socket"].connected:
+            return
+        pos = p.getBasePositionAndOrientation(body, physicsClientId=lw.client)[0]
+        p.applyExternalForce(body, -1, force, pos, p.WORLD_FRAME, physicsClientId=lw.client)
+        lw.step(1)
+
+
+def plug_z(lw) -> float:
+    return float(p.getBasePositionAndOrientation(lw.bodies["plug"], physicsClientId=lw.client)[0][2])
+
+
+def test_old_files_load_without_the_field(tmp_path):
+    w = world(tmp_path)
+    data = schemas.to_dict(w)
+    for o in data["objects"]:
+        del o["breakable_joints"]
+    (tmp_path / "world.json").write_text(json.dumps(data))
+    loaded = schemas.load(tmp_path / "world.json", World)
+    assert all(o.breakable_joints == [] for o in loaded.objects)
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (dict(break_force=0.0), "break_force must be > 0"),
+        (dict(axis=[0.0, 0.0, 2.0]), "axis must be empty or a unit 3-vector"),
+        (dict(filter_steps=0), "filter_steps must be >= 1"),
+        (dict(parent="nowhere"), "parent must be another object"),
+        (dict(parent="plug"), "parent must be another object"),
+    ],
+)
+def test_invalid_breakable_joints_are_refused_by_name(tmp_path, change, message):
+    data = schemas.to_dict(world(tmp_path))
+    data["objects"][1]["breakable_joints"][0].update(change)
+    (tmp_path / "world.json").write_text(json.dumps(data))
+    with pytest.raises(SchemaError, match=message) as err:
+        schemas.load(tmp_path / "world.json", World)
+    assert "socket" in str(err.value) or "plug" in str(err.value)
+
+
+def test_unknown_parent_link_is_a_stage_error(tmp_path, client):
+    w = world(tmp_path)
+    w.objects[1].breakable_joints[0].parent_link = "lid"
+    with pytest.raises(StageError, match="no link or part 'lid'"):
+        W.build_world(w, client, base_dir=tmp_path)
+
+
+def test_holds_gravity_pushes_and_a_pull_below_the_break_force(tmp_path, client):
+    lw = W.build_world(world(tmp_path), client, base_dir=tmp_path)
+    b = lw.breakables["plug/socket"]
+    assert b.connected
+    lw.step(240)
+    push(lw, [0.0, 0.0, -30.0], 120)  # pressed in: the pull is negative
+    push(lw, [30.0, 0.0, 0.0], 120)  # sideways: no pull along the axis
+    push(lw, [0.0, 0.0, 9.0], 120)  # 9 N + 0.5 N weight below 10 N
+    dist, ang = b.seat_error(client)
+    assert b.connected and b.broke_at is None and dist < 1e-4 and ang < 1e-3, (dist, ang)
+    assert lw.broken() == {"plug/socket": None}
+
+
+def test_a_pull_above_the_break_force_breaks_it_and_records_the_step(tmp_path, client):
+    lw = W.build_world(world(tmp_path), client, base_dir=tmp_path)
+    b = lw.breakables["plug/socket"]
+    lw.step(10)
+    push(lw, [0.0, 0.0, 12.0], 30, until_broken=True)
+    assert not b.connected
+    # The average over 8 steps passes 10 N after 8 * 10 / (12 - 0.5) ~ 7 steps of pulling.
+    assert 10 + 5 <= b.broke_at <= 10 + 9, b.broke_at
+    push(lw, [0.0, 0.0, 1.0], 60)  # free: 1 N lifts the 0.05 kg plug
+    assert plug_z(lw) > 0.12 + 0.005
+    # Broken stays broken: released, it falls onto the block and is not caught again.
+    lw.step(240)
+    assert not b.connected and plug_z(lw) < 0.06
+
+
+def test_a_single_step_spike_does_not_break_it(tmp_path, client):
+    lw = W.build_world(world(tmp_path), client, base_dir=tmp_path)
+    lw.step(10)
+    push(lw, [0.0, 0.0, 60.0], 1)  # 60 / 8 = 7.5 N on average
+    lw.step(30)
+    assert lw.breakables["plug/socket"].connected
+    # Without the filter the same spike breaks it.
+    p.resetSimulation(physicsClientId=client)
+    lw = W.build_world(world(tmp_path, filter_steps=1), client, base_dir=tmp_path)
+    lw.step(10)
+    push(lw, [0.0, 0.0, 60.0], 1)
+    assert not lw.breakables["plug/socket"].connected
+
+
+def test_without_an_axis_the_whole_force_counts(tmp_path, client):
+    lw = W.build_world(world(tmp_path, axis=()), client, base_dir=tmp_path)
+    lw.step(10)
+    push(lw, [12.0, 0.0, 0.0], 30)
+    assert not lw.breakables["plug/socket"].connected
+
+
+def test_restored_states_and_reset_poses_rederive_the_joint(tmp_path, client):
+    lw = W.build_world(world(tmp_path), client, base_dir=tmp_path)
+    b = lw.breakables["plug/socket"]
+    lw.step(10)
+    seated = p.saveState(physicsClientId=client)
+    push(lw, [0.0, 0.0, 15.0], 30)
+    assert not b.connected
+    # pybullet's states do not hold user constraints: restoring the seated state connects it again.
+    p.restoreState(stateId=seated, physicsClientId=client)
+    push(lw, [0.0, 0.0, 9.0], 120)
+    assert b.connected and b.seat_error(client)[0] < 1e-4
+    # Moved out by hand (a reset pose): disconnected, not yanked back.
+    body = lw.bodies["plug"]
+    p.resetBasePositionAndOrientation(body, [0.3, 0.3, 0.02], [0, 0, 0, 1], physicsClientId=client)
+    lw.step(60)
+    assert not b.connected
+    pos = p.getBasePositionAndOrientation(body, physicsClientId=client)[0]
+    assert np.hypot(pos[0] - 0.3, pos[1] - 0.3) < 0.01
