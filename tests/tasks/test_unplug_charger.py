@@ -1,4 +1,5 @@
-"""Unplug charger: five seeded worlds, the criterion and its near misses, a scripted Franka."""
+"""Unplug charger: five seeded worlds, the criterion and its near misses, the socket's breakable
+joint (holds light pushes, gives way to a pull), a scripted Franka, the ground-truth twin."""
 
 from __future__ import annotations
 
@@ -7,9 +8,13 @@ import pybullet as p
 import pytest
 from more_helpers import SEEDS, check_false_at_start, check_settled, load, make_worlds, run_scripted
 
+from pwtf import schemas
 from pwtf.synth import world as W
+from pwtf.synth.objects_more import PLUG_BREAK_FORCE
 from pwtf.tasks import get_task
 from pwtf.tasks.state import capture
+from pwtf.twin.export_gt import export_ground_truth_twin
+from pwtf.twin.load import load as load_twin
 
 TASK = "unplug_charger"
 
@@ -36,6 +41,10 @@ def test_worlds_settle_with_the_charger_seated(worlds, client):
     lw = load(worlds, 0, client)
     up, side = t.measure(capture(lw), lw.world.goal)
     assert up == pytest.approx(-lw.world.goal["socket_depth"], abs=1e-3) and side < 1e-3
+    # world.json describes the hold; loaded, it is connected and has not broken.
+    (joint,) = next(o for o in lw.world.objects if o.name == "charger").breakable_joints
+    assert (joint.parent, joint.break_force, joint.axis) == ("power_strip", PLUG_BREAK_FORCE, [0, 0, 1])
+    assert lw.breakables["charger/socket"].connected and lw.broken() == {"charger/socket": None}
 
 
 def test_criterion_false_at_start(worlds, client):
@@ -55,13 +64,14 @@ def test_near_misses(worlds, client):
     lw = load(worlds, 1, client)
     g = lw.world.goal
     start = capture(lw)
-    # Pulled up 8 mm: the core is still in the 12 mm recess.
+    # Up 8 mm (put there by hand, which unplugs it): the core is still in the 12 mm recess.
     _lift(lw, 0.008)
     half = capture(lw)
     assert not t.success(half, g) and t.progress(half, g) > t.progress(start, g)
-    # Released there, it drops back into the socket (nothing is irreversible about a half pull).
+    # Released there, it drops back into the socket: not out.
     lw.step(120)
     assert not t.success(capture(lw), g)
+    assert not lw.breakables["charger/socket"].connected  # dropped back, it is not plugged in again
     # Pulled 2.5 cm up: out.
     _lift(lw, 0.025)
     assert t.success(capture(lw), g)
@@ -82,8 +92,92 @@ def test_near_misses(worlds, client):
     assert t.success(capture(lw), g)
 
 
+def _push(lw, force, steps, at_top=True):
+    """``force`` (world frame, N) on the charger, at its brick's top (a finger's push) or its base."""
+    body = lw.bodies["charger"]
+    g = lw.world.goal
+    for _ in range(steps):
+        pos, quat = p.getBasePositionAndOrientation(body, physicsClientId=lw.client)
+        where = np.asarray(pos) + (
+            R(quat) @ [0, 0, 2 * g["grip_height"] - g["socket_depth"]] if at_top else 0
+        )
+        p.applyExternalForce(body, -1, list(force), where.tolist(), p.WORLD_FRAME, physicsClientId=lw.client)
+        lw.step(1)
+
+
+def R(quat):
+    return np.array(p.getMatrixFromQuaternion(quat)).reshape(3, 3)
+
+
+def _seated(lw, tol=3e-4):
+    b = lw.breakables["charger/socket"]
+    dist, ang = b.seat_error(lw.client)
+    return b.connected and b.broke_at is None and dist < tol and ang < 0.01
+
+
+def test_the_socket_holds_gravity_and_light_pushes(worlds, client):
+    t = get_task(TASK)
+    lw = load(worlds, 0, client)
+    lw.step(480)  # two seconds under gravity alone
+    assert _seated(lw)
+    up = R(capture(lw).objects["power_strip"].quaternion)[:, 2]
+    side = R(capture(lw).objects["power_strip"].quaternion)[:, 1]
+    _push(lw, 5.0 * side, 120)  # a finger brushing it sideways, at the top of the brick
+    _push(lw, -10.0 * up, 120)  # pressed down into the socket
+    _push(lw, 0.6 * PLUG_BREAK_FORCE * up, 240)  # a pull below the break force
+    assert _seated(lw, tol=1e-3)
+    lw.step(120)
+    assert _seated(lw) and not t.success(capture(lw), lw.world.goal)
+
+
+def test_a_pull_above_the_break_force_unplugs_it(worlds, client):
+    t = get_task(TASK)
+    lw = load(worlds, 0, client)
+    lw.step(24)
+    up = R(capture(lw).objects["power_strip"].quaternion)[:, 2]
+    weight = 9.81 * p.getDynamicsInfo(lw.bodies["charger"], -1, physicsClientId=client)[0]
+    # Just above the break force (plus the charger's weight, which the joint also carries).
+    _push(lw, (1.1 * PLUG_BREAK_FORCE + weight) * up, 24, at_top=False)
+    b = lw.breakables["charger/socket"]
+    assert not b.connected and 24 < b.broke_at <= 48
+    _push(lw, 2.0 * weight * up, 60, at_top=False)  # then lifted gently: out
+    assert t.success(capture(lw), lw.world.goal)
+
+
 def test_scripted_franka_one_seed(worlds, client):
     assert run_scripted(TASK, worlds, [0], client) == [True]
+
+
+def test_scripted_franka_pulls_it_out_of_the_joint(worlds, client):
+    """The grasp holds while the arm pulls: the joint breaks under the pull, not by slipping out."""
+    t = get_task(TASK)
+    lw = load(worlds, 2, client, robot=True)
+    lw.robot.execute(t.scripted_solution(lw.world, capture(lw)))
+    b = lw.breakables["charger/socket"]
+    assert b.broke_at is not None and t.success(capture(lw), lw.world.goal)
+    assert lw.robot.grasped() == lw.bodies["charger"]
+
+
+def test_ground_truth_twin_carries_the_joint_and_it_breaks_there(worlds, tmp_path):
+    root, _ = worlds[0]
+    twin_json = export_ground_truth_twin(root / "world.json", tmp_path / "twin", "unplug_charger_s0")
+    twin = schemas.load(twin_json, schemas.Twin)
+    (joint,) = next(o for o in twin.objects if o.name == "charger").breakable_joints
+    world = schemas.load(root / "world.json", schemas.World)
+    assert joint == next(o for o in world.objects if o.name == "charger").breakable_joints[0]
+    tw = load_twin(twin_json)
+    try:
+        lw = tw.lw
+        assert _seated(lw)  # settled in the twin, with its estimated mass
+        t = get_task(TASK)
+        lw.robot.execute(t.scripted_solution(world, capture(lw)))
+        assert lw.broken()["charger/socket"] is not None and t.success(capture(lw), world.goal)
+        # Restoring the settled state plugs it in again (pybullet's states hold no constraints).
+        p.restoreState(stateId=tw.state_id, physicsClientId=tw.client)
+        lw.step(1)
+        assert lw.breakables["charger/socket"].connected
+    finally:
+        tw.close()
 
 
 @pytest.mark.slow
