@@ -424,7 +424,8 @@ class Breakable:
     child: tuple[int, int]
     constraint: int | None = None
     broke_at: int | None = None
-    """:attr:`LoadedWorld.step_count` at the step whose pull broke it (None: not broken by a pull)."""
+    """:attr:`LoadedWorld.step_count` at the step whose pull broke it; None until then and again
+    whenever it is connected anew (a restored state from before the break)."""
     pull: float = 0.0
     """The averaged pull after the last step, newtons."""
     history: deque = field(default_factory=deque)
@@ -499,6 +500,7 @@ class Breakable:
         dist, ang = self.seat_error(cid)
         if dist <= SEAT_TOLERANCE[0] and ang <= SEAT_TOLERANCE[1]:
             self.connect(cid)
+            self.broke_at = None  # a state from before the break (or plugged in by hand)
         else:
             self.disconnect(cid)
         self.history = deque([0.0] * self.spec.filter_steps, maxlen=self.spec.filter_steps)

@@ -175,7 +175,7 @@ def test_ground_truth_twin_carries_the_joint_and_it_breaks_there(worlds, tmp_pat
         # Restoring the settled state plugs it in again (pybullet's states hold no constraints).
         p.restoreState(stateId=tw.state_id, physicsClientId=tw.client)
         lw.step(1)
-        assert lw.breakables["charger/socket"].connected
+        assert lw.breakables["charger/socket"].connected and lw.broken() == {"charger/socket": None}
     finally:
         tw.close()
 
