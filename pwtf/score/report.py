@@ -338,6 +338,11 @@ def index_html(
         tds = []
         for m in methods:
             r = cell.get((t, m))
+            if r is not None and r.trials == 0:
+                from pwtf.score.suite import _cell
+
+                tds.append(f'<td class="note" data-task="{_e(t)}" data-method="{_e(m)}">{_e(_cell(r))}</td>')
+                continue
             tds.append(
                 "<td>–</td>"
                 if r is None
@@ -361,9 +366,15 @@ def index_html(
         for t in trials:
             link = getattr(t, "report", "") or (reports or {}).get(t.scene)
             name = f'<a href="{_e(link)}">{_e(t.scene)}</a>' if link else _e(t.scene)
+            status = getattr(t, "status", "scored")
+            if status in ("not_run", "not_applicable"):
+                verdict = f'<td class="note">{_e(status.replace("_", " "))}</td>'
+            else:
+                verdict = f'<td class="{"ok" if t.success else "fail"}">{_b(t.success)}</td>'
+            seed = getattr(t, "seed", None)
             out.append(
-                f'<tr><td>{name}</td><td>{_e(t.method)}</td><td class="{"ok" if t.success else "fail"}">'
-                f"{_b(t.success)}</td><td>{_e(t.reason)}</td></tr>"
+                f"<tr><td>{name}</td><td>{_e(t.method)}{'' if seed is None else f' (seed {seed})'}</td>"
+                f"{verdict}<td>{_e(t.reason)}</td></tr>"
             )
         out.append("</table>")
     elif reports:

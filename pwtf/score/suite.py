@@ -23,6 +23,9 @@ from pathlib import Path
 
 from pwtf.io import atomic_path, dumps, write_text
 
+COUNTED = ("scored", "error")
+"""Trial statuses that count in the success table (an error is a failure, never dropped)."""
+
 Z95 = 1.959963984540054
 """Standard normal quantile for a two-sided 95% interval."""
 
@@ -53,6 +56,18 @@ class Trial:
     path: str = ""
     report: str = ""
     """Link to the trial's report.html (relative to the results folder), when there is one."""
+    status: str = "scored"
+    """'scored' (executed and judged), 'error' (the trial broke: a failure with its reason),
+    'not_run' (a prerequisite is missing, e.g. no reconstructed twin) or 'not_applicable' (e.g.
+    w/o views under the oracle). Only scored and error trials count in the table."""
+    seed: int | None = None
+    """Planning seed."""
+    timings_s: dict = field(default_factory=dict)
+    """Wall time per stage of this trial (world, plan, score, total), seconds."""
+
+    @property
+    def counted(self) -> bool:
+        return self.status in COUNTED
 
 
 @dataclass
@@ -68,6 +83,8 @@ class Row:
     failures: list[dict] = field(default_factory=list)
     """{'scene', 'reason'} of every failed trial."""
     twin_successes: int = 0
+    not_counted: list[dict] = field(default_factory=list)
+    """{'scene', 'seed', 'status', 'reason'} of trials not run or not applicable (not in the counts)."""
 
 
 def task_of_scene(scene: str) -> str:
@@ -134,7 +151,8 @@ def success_table(trials: Iterable[Trial]) -> list[Row]:
         groups.setdefault((t.task, t.method), []).append(t)
         groups.setdefault(("all", t.method), []).append(t)
     rows = []
-    for (task, method), ts in sorted(groups.items(), key=lambda kv: (kv[0][0] == "all", kv[0])):
+    for (task, method), all_ts in sorted(groups.items(), key=lambda kv: (kv[0][0] == "all", kv[0])):
+        ts = [t for t in all_ts if t.counted]
         s, n = sum(t.success for t in ts), len(ts)
         lo, hi = wilson_interval(s, n)
         rows.append(
@@ -149,9 +167,23 @@ def success_table(trials: Iterable[Trial]) -> list[Row]:
                 sorted({t.scene for t in ts}),
                 [{"scene": t.scene, "reason": t.reason} for t in ts if not t.success],
                 sum(bool(t.twin_success) for t in ts),
+                [
+                    {"scene": t.scene, "seed": t.seed, "status": t.status, "reason": t.reason}
+                    for t in all_ts
+                    if not t.counted
+                ],
             )
         )
     return rows
+
+
+def _cell(r: Row | None) -> str:
+    if r is None:
+        return "–"
+    if r.trials == 0:
+        statuses = {f["status"] for f in r.not_counted}
+        return "n/a" if statuses == {"not_applicable"} else "not run"
+    return f"{r.successes}/{r.trials} ({100 * r.rate:.0f}%, {100 * r.ci_low:.0f}–{100 * r.ci_high:.0f}%)"
 
 
 def markdown(rows: list[Row]) -> str:
@@ -161,20 +193,26 @@ def markdown(rows: list[Row]) -> str:
     cell = {(r.task, r.method): r for r in rows}
     lines = ["| task | " + " | ".join(methods) + " |", "|---|" + "---|" * len(methods)]
     for t in tasks:
-        vals = []
-        for m in methods:
-            r = cell.get((t, m))
-            vals.append(
-                "–"
-                if r is None
-                else f"{r.successes}/{r.trials} ({100 * r.rate:.0f}%, {100 * r.ci_low:.0f}–{100 * r.ci_high:.0f}%)"
-            )
+        vals = [_cell(cell.get((t, m))) for m in methods]
         lines.append(f"| {'**all**' if t == 'all' else t} | " + " | ".join(vals) + " |")
     lines += ["", "Successes/trials in the ground-truth world, 95% Wilson interval in brackets.", ""]
     fails = [(r, f) for r in rows if r.task != "all" for f in r.failures]
     if fails:
         lines += ["Failures:", ""]
         lines += [f"- {r.method} / {f['scene']}: {f['reason'] or 'failed'}" for r, f in fails]
+        lines.append("")
+    skipped: dict[tuple[str, str], set[str]] = {}
+    for r in rows:
+        for f in r.not_counted if r.task != "all" else ():
+            label = "not applicable" if f["status"] == "not_applicable" else "not run"
+            why = f["reason"].replace(f["scene"], "<scene>")
+            skipped.setdefault((r.method, f"{label}: {why}"), set()).add(f["scene"])
+    if skipped:
+        lines += ["Not counted (not run / not applicable):", ""]
+        lines += [
+            f"- {m} ({len(sc)} scene{'s' * (len(sc) > 1)}: {', '.join(sorted(sc))}): {why}"
+            for (m, why), sc in sorted(skipped.items())
+        ]
         lines.append("")
     return "\n".join(lines)
 
@@ -187,7 +225,7 @@ def bar_plot_png(rows: list[Row], path) -> Path:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    rows = [r for r in rows if r.task != "all"] or rows
+    rows = [r for r in rows if r.task != "all" and r.trials > 0] or [r for r in rows if r.trials > 0] or rows
     tasks = list(dict.fromkeys(r.task for r in rows))
     methods = sorted({r.method for r in rows})
     cell = {(r.task, r.method): r for r in rows}
@@ -215,23 +253,68 @@ def bar_plot_png(rows: list[Row], path) -> Path:
     return Path(path)
 
 
-def write_results(trials: list[Trial], out_dir="data/results") -> dict[str, Path]:
-    """success_table.json, success_table.md, success_by_task.png and index.html in ``out_dir``."""
+def stage_times(trials: Iterable[Trial]) -> dict[str, dict[str, float]]:
+    """Mean wall time per stage (and trial count) per method, over trials that ran."""
+    acc: dict[str, dict[str, list[float]]] = {}
+    for t in trials:
+        for stage, v in (t.timings_s or {}).items():
+            if isinstance(v, (int, float)):
+                acc.setdefault(t.method, {}).setdefault(stage, []).append(float(v))
+    return {
+        m: {**{k: round(sum(v) / len(v), 2) for k, v in st.items()}, "trials": max(map(len, st.values()))}
+        for m, st in sorted(acc.items())
+    }
+
+
+def _times_md(times: dict[str, dict[str, float]]) -> str:
+    if not times:
+        return ""
+    stages = list(dict.fromkeys(k for st in times.values() for k in st if k != "trials"))
+    lines = [
+        "## Time per stage (mean seconds per trial)",
+        "",
+        "| method | trials | " + " | ".join(stages) + " |",
+        "|---|---|" + "---|" * len(stages),
+    ]
+    for m, st in times.items():
+        lines.append(f"| {m} | {st['trials']} | " + " | ".join(f"{st.get(k, 0):.1f}" for k in stages) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _meta_md(meta: dict) -> str:
+    if not meta:
+        return ""
+    lines = []
+    for k, v in meta.items():
+        if isinstance(v, (dict, list)):
+            v = json.dumps(v, sort_keys=True)
+        lines.append(f"- **{k}**: {v}")
+    return "\n".join(lines) + "\n\n"
+
+
+def write_results(trials: list[Trial], out_dir="data/results", meta: dict | None = None) -> dict[str, Path]:
+    """success_table.json, success_table.md, success_by_task.png and index.html in ``out_dir``.
+
+    ``meta`` (protocol, settings, ...) is recorded at the top of the JSON and the Markdown."""
     out_dir = Path(out_dir)
     rows = success_table(trials)
+    times = stage_times(trials)
     data = {
         "schema": "pwtf.success_table",
         "version": 1,
+        **(meta or {}),
         "confidence": 0.95,
         "interval": "wilson",
         "rows": [asdict(r) for r in rows],
+        "stage_times_s": times,
         "trials": [asdict(t) for t in trials],
     }
+    md = "# Success rates\n\n" + _meta_md(meta or {}) + markdown(rows) + "\n" + _times_md(times)
     out = {
         "json": write_text(out_dir / "success_table.json", dumps(data), "score"),
-        "md": write_text(out_dir / "success_table.md", "# Success rates\n\n" + markdown(rows), "score"),
+        "md": write_text(out_dir / "success_table.md", md, "score"),
     }
-    if trials:
+    if any(t.counted for t in trials):
         out["png"] = bar_plot_png(rows, out_dir / "success_by_task.png")
     out["html"] = write_index_page(trials, out_dir, out.get("png"))
     return out

@@ -1,0 +1,124 @@
+"""The suite runner on a tiny protocol: 1 scene x 1 seed x 2 methods, a resume that reruns nothing,
+a broken trial recorded as a failure with its reason, and methods that are not run or not applicable."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from pwtf.score.run_suite import Group, Protocol, run, trial_specs
+
+TINY = Protocol("tiny", (Group(("gt_twin", "random"), (0,), (0,)),), "ci")
+FAST = [
+    "plan.mpc.max_steps=1",
+    "plan.mpc.cem.samples=5",
+    "plan.mpc.cem.iterations=1",
+    "plan.mpc.cem.render_size=32",
+    "plan.mpc.context_size=32",
+    "plan.mpc.video_view=",
+    "plan.mpc.grasp_trials=false",
+    "+score.fidelity=false",
+    "+score.video=false",
+    "+score.preview_size=0",
+]
+SCENE = "press_spacebar_s0"
+
+
+@pytest.fixture(scope="module")
+def suite(tmp_path_factory):
+    root = tmp_path_factory.mktemp("suite")
+    data = root / "data"  # no scan here: the world is generated from the task registry
+    data.mkdir()
+    kw = dict(scenes=[SCENE], overrides=FAST, data_root=data, suite_dir=root / "suite", progress=False)
+    first, paths = run(TINY, out_dir=root / "results", **kw)
+    return root, kw, first, paths
+
+
+def test_tiny_protocol_runs_every_trial_and_writes_results(suite):
+    root, _, first, paths = suite
+    assert [(o.spec.method, o.status, o.cached) for o in first] == [
+        ("gt_twin", "scored", False),
+        ("random", "scored", False),
+    ]
+    for o in first:
+        trial = json.loads(
+            (root / "suite" / "trials" / SCENE / o.spec.method)
+            .glob("seed0-*/trial.json")
+            .__next__()
+            .read_text()
+        )
+        assert trial["key"] == o.key and trial["status"] == "scored"
+        assert trial["world_source"].startswith("generated")
+        assert trial["config"]["plan"]["critic"]["backend"] == (
+            "random" if o.spec.method == "random" else "oracle"
+        )
+        metrics = json.loads(
+            (
+                root
+                / "suite"
+                / "trials"
+                / SCENE
+                / o.spec.method
+                / f"seed0-{o.key}"
+                / "score"
+                / "metrics.json"
+            ).read_text()
+        )
+        assert metrics["success"] == o.success and metrics["method"] == o.spec.method
+        assert trial["timings_s"]["plan"] > 0 and trial["timings_s"]["score"] > 0
+    data = json.loads(paths["json"].read_text())
+    assert data["protocol"] == "tiny" and data["profile"] == "ci" and data["overrides"] == FAST
+    assert data["plan_settings"]["cem_samples"] == 5 and data["plan_settings"]["max_steps"] == 1
+    rows = {(r["task"], r["method"]): r for r in data["rows"]}
+    assert rows[("press_spacebar", "gt_twin")]["trials"] == 1
+    assert set(data["stage_times_s"]) == {"gt_twin", "random"}
+    assert "| press_spacebar |" in paths["md"].read_text() and paths["png"].is_file()
+
+
+def test_resume_does_not_rerun(suite):
+    root, kw, first, _ = suite
+    stamps = {p: p.stat().st_mtime_ns for p in (root / "suite" / "trials").rglob("trial.json")}
+    again, _ = run(TINY, out_dir=root / "results2", **kw)
+    assert all(o.cached for o in again)
+    assert [(o.key, o.success, o.reason) for o in again] == [(o.key, o.success, o.reason) for o in first]
+    assert {p: p.stat().st_mtime_ns for p in (root / "suite" / "trials").rglob("trial.json")} == stamps
+
+
+def test_broken_trial_is_recorded_as_failure_with_reason(suite):
+    root, kw, _, _ = suite
+    kw = dict(kw, overrides=FAST + ["plan.mpc.cem.samples=0"])  # CEM refuses 0 samples
+    out, paths = run(TINY, methods=["gt_twin"], out_dir=root / "results3", **kw)
+    (o,) = out
+    assert o.status == "error" and not o.success and not o.cached
+    assert o.reason.startswith("plan failed:") and "CEM" in o.reason
+    data = json.loads(paths["json"].read_text())
+    row = next(r for r in data["rows"] if r["method"] == "gt_twin" and r["task"] == "press_spacebar")
+    assert (row["successes"], row["trials"]) == (0, 1) and "plan failed" in row["failures"][0]["reason"]
+    assert "plan failed" in paths["md"].read_text()
+    # A changed config is another trial; the cached ones stay as they were.
+    assert len(list((root / "suite" / "trials" / SCENE / "gt_twin").glob("seed0-*"))) == 2
+
+
+def test_not_run_and_not_applicable_are_listed_not_counted(suite, monkeypatch):
+    root, kw, _, _ = suite
+    monkeypatch.delenv("PWTF_VLM_BASE_URL", raising=False)
+    out, paths = run(TINY, methods=["full", "wo_views", "openai"], out_dir=root / "results4", **kw)
+    status = {o.spec.method: (o.status, o.reason) for o in out}
+    assert status["full"] == ("not_run", f"no reconstructed twin, run `dvc repro twin@{SCENE}`")
+    assert status["wo_views"][0] == "not_applicable" and "oracle" in status["wo_views"][1]
+    assert status["openai"][0] == "not_run" and "PWTF_VLM_BASE_URL" in status["openai"][1]
+    data = json.loads(paths["json"].read_text())
+    assert all(r["trials"] == 0 for r in data["rows"])
+    md = paths["md"].read_text()
+    assert "n/a" in md and "not run" in md and "dvc repro twin@" in md
+
+
+def test_protocol_sizes():
+    from pwtf.score.run_suite import PROTOCOLS
+
+    ci = trial_specs(PROTOCOLS["ci"])
+    assert len(ci) == 8 * 2 and {t.scene.rsplit("_", 1)[1] for t in ci} == {"s0"}
+    d = trial_specs(PROTOCOLS["default"])
+    per = {m: sum(t.method == m for t in d) for m in {t.method for t in d}}
+    assert per["gt_twin"] == per["full"] == 80 and per["random"] == per["wo_cem"] == 32
