@@ -3,7 +3,7 @@ ground-truth world and judged; cached per trial, so a rerun resumes from what ex
 
     python -m pwtf.score.run_suite --protocol ci|default [--task T ...] [--scene S ...]
         [--methods M ...] [--seeds 0 1] [--profile ci|default|gpu] [--set KEY=VALUE ...]
-        [--suite-dir suite] [--out data/results/<protocol>] [--retry-failed] [--dry-run]
+        [--suite-dir suite] [--out data/results/<protocol>] [--retry-failed] [--dry-run] [--cached-only]
 
 Methods are Hydra presets, ``conf/method/<name>.yaml`` (composed as ``+method=<name>`` on top of the
 scene and the profile): ``full`` (reconstructed twin), ``gt_twin`` (ground-truth twin: the
@@ -337,9 +337,11 @@ def run_trial(
     data_root: Path,
     suite_dir: Path,
     retry_failed: bool = False,
+    cached_only: bool = False,
 ) -> TrialOutcome:
     """Plan, execute and judge one trial, or return its cached outcome. Never raises for a trial
-    that breaks: the error is the recorded reason."""
+    that breaks: the error is the recorded reason. ``cached_only``: a trial not in the cache is
+    reported 'not_run' instead of being run."""
     t_all = time.perf_counter()
     timings: dict[str, float] = {}
     try:
@@ -377,6 +379,14 @@ def run_trial(
                 old.get("timings_s", {}),
                 old.get("twin_success"),
             )
+    if cached_only:
+        return TrialOutcome(
+            spec,
+            "not_run",
+            False,
+            "not run yet: outside the time budget of the runs so far (run the suite again to fill it)",
+            key,
+        )
     shutil.rmtree(folder, ignore_errors=True)
     folder.mkdir(parents=True)
     status, success, reason, twin_success, metrics, episode_info = "error", False, "", None, None, {}
@@ -492,6 +502,7 @@ def run(
     suite_dir="suite",
     out_dir=None,
     retry_failed: bool = False,
+    cached_only: bool = False,
     progress: bool = True,
     write: bool = True,
 ) -> tuple[list[TrialOutcome], dict]:
@@ -515,7 +526,7 @@ def run(
     t0 = time.perf_counter()
     for spec in bar:
         bar.set_postfix_str(f"{spec.scene} {spec.method} seed {spec.seed}")
-        o = run_trial(spec, profile, overrides, data_root, suite_dir, retry_failed)
+        o = run_trial(spec, profile, overrides, data_root, suite_dir, retry_failed, cached_only)
         outcomes.append(o)
         if progress:
             tag = "cached" if o.cached else f"{o.timings_s.get('total', 0):.0f} s"
@@ -537,6 +548,7 @@ def run(
             "plan_settings": plan_settings(profile, overrides),
             "trials_total": len(outcomes),
             "trials_run_now": sum(not o.cached and o.status in ("scored", "error") for o in outcomes),
+            "trials_counted": sum(o.status in ("scored", "error") for o in outcomes),
             "wall_time_s": round(time.perf_counter() - t0, 1),
             "command": "python -m pwtf.score.run_suite " + " ".join(sys.argv[1:]) if sys.argv[1:] else "",
         }
@@ -566,6 +578,11 @@ def main(argv: Iterable[str] | None = None) -> int:
         "--retry-failed", action="store_true", help="rerun trials whose planning or scoring broke"
     )
     ap.add_argument("--dry-run", action="store_true", help="list the trials and exit")
+    ap.add_argument(
+        "--cached-only",
+        action="store_true",
+        help="run nothing: write the results from the cached trials, the others listed as not run",
+    )
     args = ap.parse_args(list(argv) if argv is not None else None)
     try:
         if args.dry_run:
@@ -586,6 +603,7 @@ def main(argv: Iterable[str] | None = None) -> int:
             args.suite_dir,
             args.out,
             args.retry_failed,
+            args.cached_only,
         )
     except StageError as exc:
         print(exc, file=sys.stderr)

@@ -83,6 +83,14 @@ def test_resume_does_not_rerun(suite):
     assert all(o.cached for o in again)
     assert [(o.key, o.success, o.reason) for o in again] == [(o.key, o.success, o.reason) for o in first]
     assert {p: p.stat().st_mtime_ns for p in (root / "suite" / "trials").rglob("trial.json")} == stamps
+    # --cached-only: what is cached is reported, the rest listed as not run (nothing runs).
+    listed, _ = run(TINY, seeds=[0, 1], cached_only=True, out_dir=root / "results2", **kw)
+    assert [(o.spec.seed, o.status) for o in listed if o.spec.method == "gt_twin"] == [
+        (0, "scored"),
+        (1, "not_run"),
+    ]
+    assert "not run yet" in listed[-1].reason
+    assert {p: p.stat().st_mtime_ns for p in (root / "suite" / "trials").rglob("trial.json")} == stamps
 
 
 def test_broken_trial_is_recorded_as_failure_with_reason(suite):
