@@ -1,10 +1,20 @@
-"""Planner throughput: rollouts/s per process, pool speed-up, time per phase, oracle vs random.
+"""Planner benchmark: one planning step of 90 candidates x 3 iterations, every scored candidate
+rendered at 256x256 with the gripper by layered rendering, critic latency excluded.
 
-    .venv/bin/python bench/plan.py [--task press_spacebar] [--rollouts 60] [--workers 2]
+    .venv/bin/python bench/plan.py [--twin data/twin/<scene>/twin.json] [--scene cucumber_basket_s0]
+                                   [--workers 2] [--samples 90] [--iterations 3] [--size 256]
 
-Builds a ground-truth world and twin in a temporary folder, then times the same candidate actions
-(uniform inside the action bounds) serially and in a worker pool, without and with TinyRenderer
-futures, and one small CEM per critic. Prints one JSON object.
+The twin: ``--twin`` if given, else the reconstructed twin ``data/twin/<scene>/twin.json``, else
+the ground-truth twin ``data/twin_gt/<scene>/twin.json``, else a ground-truth twin of the scene's
+task built in a temporary folder. Where the twin has no splats (the ground-truth twin), object and
+background Gaussians are sampled from the true meshes, and the output says so.
+
+The start state puts the open gripper a few centimetres above the twin's first movable object, so
+candidates touch and move it. Printed: rollouts/s per process (no rendering, and with layered
+rendering), time per phase (IK, stepping, rendering objects / gripper, compositing), layered vs
+full rendering (time per image, PSNR of their agreement), the pool's speed-up over serial, and the
+planning step's wall time against the 10 s target. Timings depend on the machine's load; the load
+average is printed with them, and ratios are measured within one run.
 """
 
 from __future__ import annotations
@@ -19,94 +29,169 @@ from pathlib import Path
 import numpy as np
 
 
-def _actions(n: int, seed: int = 0) -> np.ndarray:
-    from pwtf.sim.actions import ACTION_SCALE
+def _twin_path(args, tmp: Path) -> tuple[Path, str]:
+    if args.twin:
+        return Path(args.twin), "given"
+    root = Path(__file__).resolve().parents[1] / "data"
+    for folder, what in (("twin", "reconstructed"), ("twin_gt", "ground truth")):
+        path = root / folder / args.scene / "twin.json"
+        if path.is_file():
+            return path, what
+    from pwtf.twin.fixtures import make_gt_twin
 
-    rng = np.random.default_rng(seed)
-    return np.concatenate([rng.uniform(-1, 1, (n, 6)) * ACTION_SCALE, rng.uniform(0, 1, (n, 1))], axis=1)
+    task, _, seed = args.scene.rpartition("_s")
+    _, twin = make_gt_twin(task, int(seed), tmp)
+    return twin, "ground truth (built for the bench)"
 
 
-def _phases(results) -> dict[str, float]:
-    keys = ("ik", "step", "capture", "render")
-    return {k: 1000 * float(np.mean([r.timings_s.get(k, 0.0) for r in results])) for k in keys}
+def _start_state(twin_json: Path, out: Path) -> tuple[Path, str]:
+    """Open gripper 4 cm above the first movable object, pointing down (simulated moves)."""
+    from pwtf.sim.pool import save_state_file
+    from pwtf.sim.robot import down_quat
+    from pwtf.tasks.state import base_pose
+    from pwtf.twin.load import load
+
+    tw = load(twin_json)
+    try:
+        movable = [o.name for o in tw.twin.objects if o.movable]
+        target = movable[-1] if movable else None
+        if target is not None:
+            pos, _ = base_pose(tw.client, tw.bodies[target])
+            tw.robot.move_to(pos + [0.0, 0.0, 0.10], down_quat(0.0))
+            tw.robot.move_to(pos + [0.0, 0.0, 0.04], down_quat(0.0))
+        return save_state_file(tw, out), target or "-"
+    finally:
+        tw.close()
+
+
+def _mean_phases(results) -> dict[str, float]:
+    keys = sorted({k for r in results for k in r.timings_s})
+    return {k: round(1000 * float(np.mean([r.timings_s.get(k, 0.0) for r in results])), 2) for k in keys}
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--task", default="press_spacebar")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--rollouts", type=int, default=60)
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--twin", default="", help="twin.json to plan in (default: see the module doc)")
+    ap.add_argument("--scene", default="cucumber_basket_s0")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--render-size", type=int, default=128)
+    ap.add_argument("--samples", type=int, default=90)
+    ap.add_argument("--iterations", type=int, default=3)
+    ap.add_argument("--group", type=int, default=5)
+    ap.add_argument("--size", type=int, default=256)
+    ap.add_argument("--serial-rollouts", type=int, default=30, help="candidates timed serially")
+    ap.add_argument("--target-s", type=float, default=10.0)
+    ap.add_argument("--json", default="", help="also write the figures to this JSON file")
     args = ap.parse_args()
 
-    from pwtf import schemas
-    from pwtf.plan.cem import cem, small_preset
-    from pwtf.plan.mpc import oracle_score_fn, role_name_map
-    from pwtf.schemas import Twin, World
-    from pwtf.sim.pool import make_runner, results_equal
-    from pwtf.tasks import get_task
-    from pwtf.twin.fixtures import make_gt_twin
-    from pwtf.vlm import OracleCritic, RandomCritic
+    import torch
 
-    out: dict = {"task": args.task, "rollouts": args.rollouts, "cpus": os.cpu_count()}
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        world_json, twin_json = make_gt_twin(args.task, args.seed, Path(tmp))
-        out["build_world_and_twin_s"] = time.perf_counter() - t0
-        A = _actions(args.rollouts)
-        with make_runner(twin_json, 0) as serial:
-            view = serial.runner.tw.twin.views[0]
-            serial.run(None, A[:2])  # warm-up
-            t0 = time.perf_counter()
-            rs = serial.run(None, A)
-            dt = time.perf_counter() - t0
-            out["serial_rollouts_per_s"] = len(A) / dt
-            out["serial_ms_per_phase"] = _phases(rs)
-            n_r = max(4, len(A) // 4)
-            t0 = time.perf_counter()
-            rr = serial.run(None, A[:n_r], view=view, size=args.render_size, render_truncated=True)
-            out["serial_rendered_rollouts_per_s"] = n_r / (time.perf_counter() - t0)
-            out["serial_rendered_ms_per_phase"] = _phases(rr)
-            out["truncated_fraction"] = float(np.mean([r.truncated for r in rs]))
+    torch.set_num_threads(1)
+    from pwtf.plan.cem import CemConfig, cem, sample
+    from pwtf.sim.layered import LayeredRenderer, psnr
+    from pwtf.sim.pool import make_runner
+    from pwtf.vlm import RandomCritic
 
-            world = schemas.load(world_json, World)
-            task = get_task(world.task)
-            names = role_name_map(world, schemas.load(twin_json, Twin))
-            score = oracle_score_fn(task, world.goal, names)
-            cfg = small_preset(samples=30, iterations=3, render_size=32)
-            cmp = {}
-            for name, critic in (("oracle", OracleCritic(score)), ("random", RandomCritic(seed=1))):
-                res = cem(
-                    serial,
-                    None,
-                    critic,
-                    world.instruction,
-                    world.instruction,
-                    view,
-                    cfg,
-                    np.random.default_rng(1),
-                    evaluate=score,
-                )
-                final = serial.run(None, [res.action])[0]
-                cmp[name] = {
-                    "sample_progress_per_iteration": [s["all"] for s in res.scores],
-                    "final_mean_progress": score(final),
-                }
-            out["cem_30x3"] = cmp
+    fig: dict = {"cpus": os.cpu_count()}
+    with tempfile.TemporaryDirectory() as tmp_s:
+        tmp = Path(tmp_s)
+        twin_json, twin_kind = _twin_path(args, tmp)
+        state, near = _start_state(twin_json, tmp / "start.bullet")
+        fig.update(twin=str(twin_json), twin_kind=twin_kind, gripper_above=near)
+        cfg = CemConfig(
+            samples=args.samples, iterations=args.iterations, group=args.group, render_size=args.size
+        )
+        A = sample(
+            np.random.default_rng(0), np.zeros(7), np.asarray(cfg.init_std), args.serial_rollouts, False
+        )
+        renderer = LayeredRenderer()
+
+        # --- serial, one process
+        with make_runner(twin_json, 0, render_fn=renderer) as serial:
+            tw = serial.runner.tw
+            t0 = time.perf_counter()
+            renderer._ensure(tw)
+            fig["gaussians"] = renderer.splats.count()
+            fig["gaussians_source"] = renderer.splats.source
+            fig["gaussians_sampling_s"] = round(time.perf_counter() - t0, 2)
+            view = tw.view("front")
+            serial.run(state, A[:2], view=view, size=args.size, render_truncated=True)  # warm-up, JIT
+            t0 = time.perf_counter()
+            plain = serial.run(state, A)
+            dt_plain = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            rendered = serial.run(state, A, view=view, size=args.size, render_truncated=True)
+            dt_rendered = time.perf_counter() - t0
+            fig["serial_rollouts_per_s"] = round(len(A) / dt_plain, 2)
+            fig["serial_rendered_rollouts_per_s"] = round(len(A) / dt_rendered, 2)
+            fig["ms_per_rollout_phase"] = _mean_phases(rendered)
+            fig["objects_moved_fraction"] = round(renderer.rerendered / max(1, len(A) + 2), 3)
+            fig["truncated_fraction"] = round(float(np.mean([r.truncated for r in plain])), 3)
+            # Layered vs full rendering of the same futures.
+            from pwtf.sim.actions import execute
+
+            t_lay, t_full, agree = [], [], []
+            sid = serial.runner.use_state(state)
+            for a in A[: min(10, len(A))]:
+                execute(tw, sid, a)
+                t0 = time.perf_counter()
+                img_l = renderer(tw, view, args.size)
+                t_lay.append(time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                img_f = renderer.full(tw, view, args.size)
+                t_full.append(time.perf_counter() - t0)
+                agree.append(psnr(img_l, img_f))
+            fig["layered_ms_per_image"] = round(1000 * float(np.mean(t_lay)), 1)
+            fig["full_ms_per_image"] = round(1000 * float(np.mean(t_full)), 1)
+            fig["layered_speedup_over_full"] = round(float(np.mean(t_full) / np.mean(t_lay)), 1)
+            fig["layered_vs_full_psnr_db"] = {
+                "mean": round(float(np.mean(agree)), 2),
+                "min": round(float(np.min(agree)), 2),
+            }
+            from PIL import Image
+
+            if args.json:
+                Image.fromarray(np.concatenate([img_l, img_f], 1)).save(Path(args.json).with_suffix(".png"))
+
+        # --- pool, and the planning step
         if args.workers > 0:
             t0 = time.perf_counter()
-            with make_runner(twin_json, args.workers) as pool:
-                out["pool_start_s"] = time.perf_counter() - t0
-                pool.run(None, A[: 2 * args.workers])
+            with make_runner(twin_json, args.workers, render_fn=LayeredRenderer()) as pool:
+                fig["pool_start_s"] = round(time.perf_counter() - t0, 2)
+                pool.run(state, A[: 2 * args.workers], view=view, size=args.size, render_truncated=True)
                 t0 = time.perf_counter()
-                rp = pool.run(None, A)
-                out["pool_rollouts_per_s"] = len(A) / (time.perf_counter() - t0)
-            out["pool_workers"] = args.workers
-            out["pool_speedup"] = out["pool_rollouts_per_s"] / out["serial_rollouts_per_s"]
-            out["pool_equals_serial"] = results_equal(rs, rp)
-        out["load_average"] = os.getloadavg()
-    print(json.dumps(out, indent=2))
+                pool.run(state, A, view=view, size=args.size, render_truncated=True)
+                dt_pool = time.perf_counter() - t0
+                fig["pool_workers"] = args.workers
+                fig["pool_rendered_rollouts_per_s"] = round(len(A) / dt_pool, 2)
+                fig["pool_speedup_over_serial"] = round(dt_rendered / dt_pool, 2)
+                t0 = time.perf_counter()
+                res = cem(pool, state, RandomCritic(seed=0), "i", "s", view, cfg, np.random.default_rng(0))
+                wall = time.perf_counter() - t0
+        else:
+            with make_runner(twin_json, 0, render_fn=LayeredRenderer()) as runner:
+                t0 = time.perf_counter()
+                res = cem(runner, state, RandomCritic(seed=0), "i", "s", view, cfg, np.random.default_rng(0))
+                wall = time.perf_counter() - t0
+        plan_s = wall - res.timings_s["critic"]
+        n = res.rollouts
+        fig["planning_step"] = {
+            "candidates_x_iterations": f"{args.samples} x {args.iterations} at {args.size} px",
+            "workers": args.workers,
+            "wall_s_excluding_critic": round(plan_s, 2),
+            "target_s": args.target_s,
+            "meets_target": bool(plan_s <= args.target_s),
+            "rollouts": n,
+            "per_rollout_ms_summed_in_workers": {
+                k: round(1000 * v / n, 2)
+                for k, v in sorted(res.timings_s.items())
+                if k not in ("simulate", "critic")
+            },
+        }
+        fig["load_average_1_5_15"] = [round(x, 2) for x in os.getloadavg()]
+    text = json.dumps(fig, indent=2)
+    print(text)
+    if args.json:
+        Path(args.json).write_text(text + "\n")
 
 
 if __name__ == "__main__":

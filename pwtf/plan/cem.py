@@ -83,7 +83,8 @@ class CemResult:
     requests: list[str]
     """Critic request hashes of every pick_best call."""
     timings_s: dict[str, float]
-    """'simulate' (wall), 'critic' (wall); 'ik', 'step', 'render' (summed over rollouts)."""
+    """'simulate' (wall), 'critic' (wall); 'ik', 'step', 'capture', 'render' and the renderer's own
+    phases (e.g. 'render_objects', 'render_gripper', 'composite'), summed over rollouts."""
     rollouts: int = 0
     truncated: int = 0
     scores: list[dict[str, float]] = field(default_factory=list)
@@ -196,8 +197,8 @@ def cem(
         n_roll += len(results)
         n_trunc += sum(r.truncated for r in results)
         for r in results:
-            for k in ("ik", "step", "render"):
-                t[k] += r.timings_s.get(k, 0.0)
+            for k, v in r.timings_s.items():
+                t[k] = t.get(k, 0.0) + v
         idx = order_for_scoring(results, n_scored)
         groups = [idx[i : i + cfg.group] for i in range(0, len(idx), cfg.group)]
         blank = np.zeros((cfg.render_size, cfg.render_size, 3), np.uint8)

@@ -56,8 +56,15 @@ class Runner:
         self._state_id: int | None = None
 
     def use_state(self, state_file: str | os.PathLike | None) -> int:
-        """Restore ``state_file`` (None = the twin as loaded) and return its in-memory snapshot."""
+        """Restore ``state_file`` (None = the twin as loaded) and return its in-memory snapshot.
+
+        On a new start state a renderer with ``begin_state(tw)`` (:mod:`pwtf.sim.layered`) is told,
+        with the world in that state, so it can reuse layers of what the candidates leave alone."""
         if state_file is None:
+            if self._state_file is not None or self._state_mtime != -1:
+                p.restoreState(stateId=self.tw.state_id, physicsClientId=self.tw.client)
+                self._begin_state()
+                self._state_file, self._state_mtime = None, -1
             return self.tw.state_id
         key, mtime = str(state_file), os.stat(state_file).st_mtime_ns
         if key != self._state_file or mtime != self._state_mtime:
@@ -66,7 +73,13 @@ class Runner:
             p.restoreState(fileName=key, physicsClientId=self.tw.client)
             self._state_id = p.saveState(physicsClientId=self.tw.client)
             self._state_file, self._state_mtime = key, mtime
+            self._begin_state()
         return self._state_id
+
+    def _begin_state(self) -> None:
+        begin = getattr(self.render_fn, "begin_state", None)
+        if begin is not None:
+            begin(self.tw)
 
     def run(
         self, state_file, actions, view: View | None = None, size: int = 128, render_truncated: bool = False
@@ -79,6 +92,7 @@ class Runner:
                 t = time.perf_counter()
                 r.image = self.render_fn(self.tw, view, size)
                 r.timings_s["render"] = time.perf_counter() - t
+                r.timings_s.update(getattr(self.render_fn, "last_timings", {}))
             out.append(r)
         return out
 
