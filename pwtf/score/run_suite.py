@@ -4,6 +4,7 @@ ground-truth world and judged; cached per trial, so a rerun resumes from what ex
     python -m pwtf.score.run_suite --protocol ci|default [--task T ...] [--scene S ...]
         [--methods M ...] [--seeds 0 1] [--profile ci|default|gpu] [--set KEY=VALUE ...]
         [--suite-dir suite] [--out data/results/<protocol>] [--retry-failed] [--dry-run] [--cached-only]
+        [--until HH:MM]
 
 Methods are Hydra presets, ``conf/method/<name>.yaml`` (composed as ``+method=<name>`` on top of the
 scene and the profile): ``full`` (reconstructed twin), ``gt_twin`` (ground-truth twin: the
@@ -503,10 +504,13 @@ def run(
     out_dir=None,
     retry_failed: bool = False,
     cached_only: bool = False,
+    until: float | None = None,
     progress: bool = True,
     write: bool = True,
 ) -> tuple[list[TrialOutcome], dict]:
-    """Run (or resume) a protocol; write the results; return the outcomes and the output paths."""
+    """Run (or resume) a protocol; write the results; return the outcomes and the output paths.
+
+    ``until`` (epoch seconds): start no trial after it; the rest are reported as not run."""
     from tqdm import tqdm
 
     from pwtf.score.suite import write_results
@@ -526,7 +530,8 @@ def run(
     t0 = time.perf_counter()
     for spec in bar:
         bar.set_postfix_str(f"{spec.scene} {spec.method} seed {spec.seed}")
-        o = run_trial(spec, profile, overrides, data_root, suite_dir, retry_failed, cached_only)
+        late = until is not None and time.time() >= until
+        o = run_trial(spec, profile, overrides, data_root, suite_dir, retry_failed, cached_only or late)
         outcomes.append(o)
         if progress:
             tag = "cached" if o.cached else f"{o.timings_s.get('total', 0):.0f} s"
@@ -579,11 +584,21 @@ def main(argv: Iterable[str] | None = None) -> int:
     )
     ap.add_argument("--dry-run", action="store_true", help="list the trials and exit")
     ap.add_argument(
+        "--until", default=None, metavar="HH:MM", help="start no trial after this UTC time (today)"
+    )
+    ap.add_argument(
         "--cached-only",
         action="store_true",
         help="run nothing: write the results from the cached trials, the others listed as not run",
     )
     args = ap.parse_args(list(argv) if argv is not None else None)
+    until = None
+    if args.until:
+        import datetime as dt
+
+        hh, mm = map(int, args.until.split(":"))
+        now = dt.datetime.now(dt.UTC)
+        until = now.replace(hour=hh, minute=mm, second=0, microsecond=0).timestamp()
     try:
         if args.dry_run:
             specs = trial_specs(PROTOCOLS[args.protocol], args.task, args.scene, args.methods, args.seeds)
@@ -604,6 +619,7 @@ def main(argv: Iterable[str] | None = None) -> int:
             args.out,
             args.retry_failed,
             args.cached_only,
+            until,
         )
     except StageError as exc:
         print(exc, file=sys.stderr)
