@@ -217,7 +217,7 @@ def markdown(rows: list[Row]) -> str:
     return "\n".join(lines)
 
 
-def bar_plot_png(rows: list[Row], path) -> Path:
+def bar_plot_png(rows: list[Row], path, title: str = "") -> Path:
     """Per-task bars (one per method) of the success rate with Wilson error bars."""
     import matplotlib
 
@@ -245,6 +245,8 @@ def bar_plot_png(rows: list[Row], path) -> Path:
     ax.set_xticks(x, tasks, rotation=15)
     ax.set_ylim(0, 1.05)
     ax.set_ylabel("success rate")
+    if title:
+        ax.set_title(title, fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
     with atomic_path(path, "score") as tmp:
@@ -315,7 +317,15 @@ def write_results(trials: list[Trial], out_dir="data/results", meta: dict | None
         "md": write_text(out_dir / "success_table.md", md, "score"),
     }
     if any(t.counted for t in trials):
-        out["png"] = bar_plot_png(rows, out_dir / "success_by_task.png")
+        title = ""
+        if meta and meta.get("protocol"):
+            ps = meta.get("plan_settings") or {}
+            title = (
+                f"protocol {meta['protocol']}, profile {meta.get('profile', '')}: "
+                f"{ps.get('max_steps', '?')} steps, CEM {ps.get('cem_samples', '?')} x "
+                f"{ps.get('cem_iterations', '?')}; 95% Wilson intervals"
+            )
+        out["png"] = bar_plot_png(rows, out_dir / "success_by_task.png", title)
     out["html"] = write_index_page(trials, out_dir, out.get("png"))
     return out
 
