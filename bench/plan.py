@@ -115,14 +115,19 @@ def main() -> None:
             fig["gaussians_sampling_s"] = round(time.perf_counter() - t0, 2)
             view = tw.view("front")
             serial.run(state, A[:2], view=view, size=args.size, render_truncated=True)  # warm-up, JIT
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             plain = serial.run(state, A)
-            dt_plain = time.perf_counter() - t0
-            t0 = time.perf_counter()
+            dt_plain, cpu_plain = time.perf_counter() - t0, time.process_time() - c0
+            t0, c0 = time.perf_counter(), time.process_time()
             rendered = serial.run(state, A, view=view, size=args.size, render_truncated=True)
-            dt_rendered = time.perf_counter() - t0
+            dt_rendered, cpu_rendered = time.perf_counter() - t0, time.process_time() - c0
             fig["serial_rollouts_per_s"] = round(len(A) / dt_plain, 2)
             fig["serial_rendered_rollouts_per_s"] = round(len(A) / dt_rendered, 2)
+            # CPU time is what a core of its own would take (the wall time above includes waiting
+            # for the cores other processes hold).
+            fig["cpu_ms_per_rollout"] = round(1000 * cpu_plain / len(A), 2)
+            fig["cpu_ms_per_rendered_rollout"] = round(1000 * cpu_rendered / len(A), 2)
+            fig["cpu_rendered_rollouts_per_s_per_process"] = round(len(A) / cpu_rendered, 2)
             fig["ms_per_rollout_phase"] = _mean_phases(rendered)
             fig["objects_moved_fraction"] = round(renderer.rerendered / max(1, len(A) + 2), 3)
             fig["truncated_fraction"] = round(float(np.mean([r.truncated for r in plain])), 3)
@@ -174,12 +179,15 @@ def main() -> None:
                 wall = time.perf_counter() - t0
         plan_s = wall - res.timings_s["critic"]
         n = res.rollouts
+        idle_est = n * fig["cpu_ms_per_rendered_rollout"] / 1000 / max(1, args.workers)
         fig["planning_step"] = {
             "candidates_x_iterations": f"{args.samples} x {args.iterations} at {args.size} px",
             "workers": args.workers,
             "wall_s_excluding_critic": round(plan_s, 2),
             "target_s": args.target_s,
             "meets_target": bool(plan_s <= args.target_s),
+            "estimate_s_on_idle_cores": round(idle_est, 2),
+            "estimate_meets_target": bool(idle_est <= args.target_s),
             "rollouts": n,
             "per_rollout_ms_summed_in_workers": {
                 k: round(1000 * v / n, 2)

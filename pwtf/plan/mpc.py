@@ -54,6 +54,11 @@ class MpcConfig:
     action: ActionConfig = field(default_factory=ActionConfig)
     warm_start: bool = False
     """Start each step's CEM at the previous executed action (default: zero motion)."""
+    renderer: str = "tiny"
+    """How futures (and the context images, prompt grids and video) are drawn: 'tiny'
+    (pybullet's TinyRenderer, gripper only), 'layered' (:mod:`pwtf.sim.layered`: the twin's
+    Gaussians in layers, the gripper by pybullet, composited by depth; Gaussians sampled from the
+    meshes where the twin has none) or 'blank' (black images, for critics that ignore them)."""
     fixed_view: str = ""
     """'' = the critic chooses each step's view (never the previous one). A view name (e.g.
     'top', the paper's "w/o views" ablation) renders every step's futures from that view and
@@ -503,6 +508,21 @@ def run_episode(
     return episode
 
 
+def make_render_fn(name: str) -> RenderFn:
+    """The renderer named by :attr:`MpcConfig.renderer`."""
+    from pwtf.sim.render import blank_render
+
+    if name == "tiny":
+        return tiny_render
+    if name == "blank":
+        return blank_render
+    if name == "layered":
+        from pwtf.sim.layered import LayeredRenderer
+
+        return LayeredRenderer()
+    raise StageError("plan", f"unknown plan.mpc.renderer {name!r}", fix="use 'tiny', 'layered' or 'blank'")
+
+
 def plan(
     twin_json,
     world_json,
@@ -510,7 +530,7 @@ def plan(
     critic_cfg,
     cfg: MpcConfig | None = None,
     scene: str = "",
-    render_fn: RenderFn = tiny_render,
+    render_fn: RenderFn | None = None,
 ) -> Episode:
     """The plan stage's entry point: reads the task name, instruction and goal (only) from the
     ground-truth world.json, builds the critic (the oracle gets the task's progress as its score)
@@ -523,6 +543,8 @@ def plan(
     task = get_task(world.task)
     names = role_name_map(world, twin)
     critic = make_critic(critic_cfg, score_fn=oracle_score_fn(task, world.goal, names))
+    cfg = cfg or MpcConfig()
+    render_fn = render_fn or make_render_fn(cfg.renderer)
     return run_episode(
         twin_json,
         critic,

@@ -117,23 +117,28 @@ def _finger_target(action) -> float:
     return 0.0 if action[6] >= 0.5 else FINGER_OPEN
 
 
-def _check(tw, cfg: ActionConfig, static: set[int]) -> str:
+def _check(tw, cfg: ActionConfig, static: set[int], lo_ok=None, hi_ok=None) -> str:
+    """'' or why the rollout stops: an arm link touching something, the hand pressing static
+    scenery, a joint within ``joint_margin`` of a limit (``lo_ok``/``hi_ok``: the limits moved in
+    by the margin, precomputed by the caller). Names are looked up only when something is found."""
     robot = tw.robot
     cid = tw.client
-    names = tw.lw.names()
-    for c in p.getContactPoints(bodyA=robot.body, physicsClientId=cid):
+    body = robot.body
+    for c in p.getContactPoints(bodyA=body, physicsClientId=cid):
         other = c[2]
-        if other == robot.body:
+        if other == body:
             continue
         link, force = c[3], c[9]
         if link in ARM_LINKS and force > cfg.contact_force:
-            return f"arm_contact:{names.get(other, other)}"
+            return f"arm_contact:{tw.lw.names().get(other, other)}"
         if link in HAND_LINKS and other in static and force > cfg.hand_static_force:
-            return f"hand_static:{names.get(other, other)}"
-    q = robot.arm_q()
-    near = np.minimum(q - robot.lower, robot.upper - q)
-    if np.any(near < cfg.joint_margin):
-        return f"joint_limit:{int(np.argmin(near))}"
+            return f"hand_static:{tw.lw.names().get(other, other)}"
+    if lo_ok is None:
+        lo_ok = (robot.lower + cfg.joint_margin).tolist()
+        hi_ok = (robot.upper - cfg.joint_margin).tolist()
+    for j, s in enumerate(p.getJointStates(body, ARM, physicsClientId=cid)):
+        if not lo_ok[j] <= s[0] <= hi_ok[j]:
+            return f"joint_limit:{j}"
     return ""
 
 
@@ -173,19 +178,24 @@ def execute(tw, state_id: int | None, action, cfg: ActionConfig | None = None, o
     static = static_bodies(tw)
     gains = [cfg.position_gain] * 7
     forces = robot.max_force.tolist()
+    lo_ok = (robot.lower + cfg.joint_margin).tolist()
+    hi_ok = (robot.upper - cfg.joint_margin).tolist()
     traj: list[list[float]] = []
     reason = ""
     steps = 0
     total = cfg.hold_steps + cfg.settle_steps
+    # All joint targets at once (the same numbers the per-step formula gives).
+    ks = np.arange(1, total + 1)
+    frac = np.minimum(1.0, ks / max(cfg.hold_steps, 1))
+    targets = (q0[None, :] + (q_goal - q0)[None, :] * frac[:, None]).tolist()
     t1 = time.perf_counter()
     for k in range(1, total + 1):
-        s = min(1.0, k / max(cfg.hold_steps, 1))
-        q = q0 + (q_goal - q0) * s
+        q = targets[k - 1]
         p.setJointMotorControlArray(
             robot.body,
             ARM,
             p.POSITION_CONTROL,
-            targetPositions=q.tolist(),
+            targetPositions=q,
             forces=forces,
             positionGains=gains,
             physicsClientId=cid,
@@ -194,9 +204,9 @@ def execute(tw, state_id: int | None, action, cfg: ActionConfig | None = None, o
         steps += 1
         if on_step is not None:
             on_step(k)
-        traj.append([float(v) for v in q] + [finger, finger])
+        traj.append(q + [finger, finger])
         if k % cfg.check_every == 0 or k == total:
-            reason = _check(tw, cfg, static)
+            reason = _check(tw, cfg, static, lo_ok, hi_ok)
             if reason:
                 break
     t_step = time.perf_counter() - t1

@@ -423,6 +423,16 @@ def _union(windows) -> tuple[int, int, int, int] | None:
     return (y0, x0, y1 - y0, x1 - x0)
 
 
+@dataclass
+class _WorldState:
+    cfg: LayeredConfig
+    splats: SceneSplats
+    static: dict = field(default_factory=dict)
+    ref_poses: list | None = None
+    ref_layers: dict = field(default_factory=dict)
+    bases: dict = field(default_factory=dict)
+
+
 class LayeredRenderer:
     """The planner's future renderer (see the module docstring)."""
 
@@ -431,14 +441,15 @@ class LayeredRenderer:
         self._init()
 
     def _init(self) -> None:
-        self._tw_id = None
-        self.splats: SceneSplats | None = None
-        self._static: dict = {}
-        self._ref_poses: list[np.ndarray] | None = None
-        self._ref_layers: dict = {}
-        self._bases: dict = {}
+        self._st: _WorldState | None = None
         self.last_timings: dict[str, float] = {}
         self.rerendered = 0
+        """Parts rendered at a moved pose so far (a part left alone reuses its start layer)."""
+
+    @property
+    def splats(self) -> SceneSplats | None:
+        """The Gaussians of the world rendered last."""
+        return self._st.splats if self._st is not None else None
 
     def __getstate__(self):
         return {"cfg": self.cfg}
@@ -448,27 +459,30 @@ class LayeredRenderer:
         self._init()
 
     def _ensure(self, tw) -> None:
-        if self._tw_id != id(tw) or self.splats is None:
-            self._init()
-            self.splats = scene_splats(tw, self.cfg)
-            self._tw_id = id(tw)
+        # Per-world state lives on the world (a renderer may serve several worlds, e.g. the
+        # planner's own twin and a serial runner's copy; pybullet reuses client ids).
+        st = getattr(tw, "_layered_state", None)
+        if st is None or st.cfg is not self.cfg:
+            st = _WorldState(self.cfg, scene_splats(tw, self.cfg))
+            tw._layered_state = st
+        self._st = st
 
     def begin_state(self, tw) -> None:
         """The world is in a rollout's start state: parts that stay where they are now reuse the
         layer rendered from it."""
         self._ensure(tw)
-        self._ref_poses = [part_pose(tw.client, pt.body, pt.link) for pt in self.splats.parts]
-        self._ref_layers = {}
-        self._bases = {}
+        self._st.ref_poses = [part_pose(tw.client, pt.body, pt.link) for pt in self.splats.parts]
+        self._st.ref_layers = {}
+        self._st.bases = {}
 
     def _static_layer(self, view: View, size: int) -> Layer | None:
         key = (view.name, size)
-        if key not in self._static:
+        if key not in self._st.static:
             K = scaled_K(view, size, size)
-            self._static[key] = _splat_layer(
+            self._st.static[key] = _splat_layer(
                 self.splats.static, K, np.array(view.c2w), size, self.cfg.backend
             )
-        return self._static[key]
+        return self._st.static[key]
 
     def _part_layer(self, part: Part, T: np.ndarray, K, c2w, size: int) -> Layer | None:
         g = _transformed(part.gaussians, T)
@@ -483,15 +497,15 @@ class LayeredRenderer:
         """Static layer merged with the start-state layers of the parts in ``unmoved``, as a layer
         and as an image (cached per view, size and set of unmoved parts)."""
         key = (view.name, size, unmoved)
-        if key not in self._bases:
+        if key not in self._st.bases:
             K, c2w = scaled_K(view, size, size), np.array(view.c2w)
             layers = [self._static_layer(view, size)]
             for k in unmoved:
                 rk = (view.name, size, k)
-                if rk not in self._ref_layers:
+                if rk not in self._st.ref_layers:
                     part = self.splats.parts[k]
-                    self._ref_layers[rk] = self._part_layer(part, self._ref_poses[k], K, c2w, size)
-                layers.append(self._ref_layers[rk])
+                    self._st.ref_layers[rk] = self._part_layer(part, self._st.ref_poses[k], K, c2w, size)
+                layers.append(self._st.ref_layers[rk])
             layers = [ly for ly in layers if ly is not None]
             merged = merge(layers, (0, 0, size, size)) if layers else None
             empty = Layer(
@@ -500,8 +514,8 @@ class LayeredRenderer:
                 np.full((size, size), np.inf, np.float32),
             )
             merged = merged or empty
-            self._bases[key] = (merged, to_image(merged, self.cfg.background))
-        return self._bases[key]
+            self._st.bases[key] = (merged, to_image(merged, self.cfg.background))
+        return self._st.bases[key]
 
     def __call__(self, tw, view: View, size: int = 128) -> np.ndarray:
         self._ensure(tw)
@@ -511,7 +525,7 @@ class LayeredRenderer:
         unmoved, moved = [], []
         for k, part in enumerate(self.splats.parts):
             T = part_pose(tw.client, part.body, part.link)
-            ref = self._ref_poses[k] if self._ref_poses is not None else None
+            ref = self._st.ref_poses[k] if self._st.ref_poses is not None else None
             if ref is not None and not self._moved(T, ref):
                 unmoved.append(k)
             else:

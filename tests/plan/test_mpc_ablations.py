@@ -152,3 +152,16 @@ def test_grasp_trial_on_nothing_opens_again(cucumber_twin):
         assert np.allclose(base_pose(tw.client, body)[0], pos, atol=1e-3)
     finally:
         tw.close()
+
+
+@pytest.mark.slow
+def test_layered_renderer_in_an_episode(spacebar_twin, tmp_path):
+    world_json, twin_json = spacebar_twin
+    cfg = _tiny(max_steps=1, renderer="layered", cem=small_preset(samples=5, iterations=1, render_size=32))
+    ep = plan(twin_json, world_json, tmp_path / "ep", {"backend": "oracle"}, cfg)
+    assert ep.config["renderer"] == "layered"
+    grid = np.asarray(Image.open(tmp_path / "ep" / "prompts" / "step_000_iter_0.png"))
+    # Futures drawn from Gaussians: the table's texture, not a blank picture.
+    assert grid[4:30, 4:30].std() > 5
+    with pytest.raises(StageError, match="renderer"):
+        plan(twin_json, world_json, tmp_path / "bad", {"backend": "oracle"}, _tiny(renderer="ray"))
