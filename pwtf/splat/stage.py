@@ -50,6 +50,9 @@ class SplatStageConfig:
     """Colour behind the surfels in training and evaluation: "auto" = the commonest colour of the
     training images' border ring (a scan's plain backdrop has no SfM points, so no surfels there),
     else "black" / "white" or "r,g,b" in [0,1]."""
+    planning_views: bool = True
+    """Synthetic scenes: also score the four planning views (front/left/right/top) against
+    renders of the ground-truth world (truth used for this metric only)."""
     preview_views: int = 3
     """Held-out views shown in preview.png (truth | render | depth | normals)."""
     work_dir: str = ".pwtf_work/splat"
@@ -190,14 +193,82 @@ def _depth_error_mm(gaussians, frames) -> float | None:
     return float(np.median(e) * 1000) if len(e) else None
 
 
-def _preview(path: Path, gaussians, imgs, K, c2ws, n: int, background=(0.0, 0.0, 0.0)):
+def _render_rgb(gaussians, app, K, c2w, w, h):
+    """(RenderOutput, (H,W,3) float RGB in [0,1]) with the fit's background model."""
+    import torch
+
     from pwtf.splat.render import render
 
+    out = render(gaussians, K, c2w, w, h, backend="numba", background=(0.0, 0.0, 0.0))
+    rgb = app.composite(torch.as_tensor(np.asarray(out.rgb)), torch.as_tensor(np.asarray(out.alpha)), K, c2w)
+    return out, np.clip(rgb.numpy(), 0, 1)
+
+
+def planning_view_truth(gt_dir: Path):
+    """The four planning views (front/left/right/top, as the ground-truth twin places them) rendered
+    from the ground-truth world like the scan (TinyRenderer, shadows, 2x supersampling) but without
+    its artefacts: [(name, K, c2w, (H,W,3) uint8)]. [] when the scene has no world.json."""
+    import pybullet as p
+
+    from pwtf.schemas import World
+    from pwtf.synth import scan as scanlib
+    from pwtf.synth import world as worldlib
+    from pwtf.twin.export_gt import standard_views
+
+    if gt_dir is None or not (gt_dir / "world.json").is_file():
+        return []
+    world = schemas.load(gt_dir / "world.json", World, STAGE)
+    views = standard_views(world)
+    cid = worldlib.new_client()
+    out, offsets = [], {}
+    try:
+        worldlib.build_world(world, cid, robot=False, base_dir=gt_dir)
+        for v in views:
+            K = np.array(v.K, float)
+            # TinyRenderer puts the principal point off by a measured offset: render with the
+            # corrected K so that the picture's true intrinsics are the view's K
+            key = (v.width, v.height, K.tobytes())
+            if key not in offsets:
+                offsets[key] = np.round(scanlib.measure_pixel_offset(v.width, v.height, K, 2) * 4) / 4
+            off = offsets[key]
+            K_r = K.copy()
+            K_r[:2, 2] -= off
+            r = scanlib.render(cid, K_r, np.array(v.c2w, float), v.width, v.height, supersample=2)
+            out.append((v.name, K, np.array(v.c2w, float), r.rgb))
+    finally:
+        p.disconnect(cid)
+    return out
+
+
+def _planning_metrics(gaussians, app, views) -> dict:
+    import torch
+
+    from pwtf.splat.appearance import matched_gain
+    from pwtf.splat.train import ssim as ssim_t
+
+    raw, matched, ss = [], [], []
+    for _, K, c2w, truth in views:
+        h, w = truth.shape[:2]
+        _, rgb = _render_rgb(gaussians, app, K, c2w, w, h)
+        t = truth.astype(np.float64) / 255
+        raw.append(-10 * np.log10(max(((rgb - t) ** 2).mean(), 1e-12)))
+        rgb_m = np.clip(rgb * matched_gain(rgb, t), 0, 1)
+        matched.append(-10 * np.log10(max(((rgb_m - t) ** 2).mean(), 1e-12)))
+        ss.append(float(ssim_t(torch.as_tensor(rgb_m), torch.as_tensor(t))))
+    return {
+        "psnr_planning_views": float(np.mean(matched)),
+        "psnr_planning_views_raw": float(np.mean(raw)),
+        "ssim_planning_views": float(np.mean(ss)),
+        "psnr_planning_views_per_view": {v[0]: round(float(x), 3) for v, x in zip(views, matched)},
+    }
+
+
+def _preview(path: Path, gaussians, imgs, K, c2ws, n: int, app):
     rows = []
     for v in np.linspace(0, len(imgs) - 1, min(n, len(imgs))).astype(int):
         h, w = imgs[v].shape[:2]
-        out = render(gaussians, K, c2ws[v], w, h, backend="numba", background=background)
-        rgb = (np.clip(np.asarray(out.rgb), 0, 1) * 255).astype(np.uint8)
+        out, rgb = _render_rgb(gaussians, app, K, c2ws[v], w, h)
+        rgb = (rgb * 255).astype(np.uint8)
         d = np.asarray(out.median_depth)
         valid = d > 0
         lo, hi = np.percentile(d[valid], [2, 98]) if valid.any() else (0, 1)
@@ -213,7 +284,7 @@ def _preview(path: Path, gaussians, imgs, K, c2ws, n: int, background=(0.0, 0.0,
 def main(poses_dir, out_dir, cfg: SplatStageConfig | None = None, gt_dir=None) -> dict:
     """Fit, evaluate and write ``out_dir``: gaussians.ply, metrics.json, preview.png (atomically)."""
     from pwtf.splat.ply import write_ply
-    from pwtf.splat.train import evaluate, fit
+    from pwtf.splat.train import evaluate, fit_scene
 
     cfg = cfg or SplatStageConfig()
     poses_dir, out_dir = Path(poses_dir), Path(out_dir)
@@ -225,17 +296,24 @@ def main(poses_dir, out_dir, cfg: SplatStageConfig | None = None, gt_dir=None) -
     bg = background_colour(imgs, cfg.background)
     train_cfg = dataclasses.replace(cfg.train, checkpoint_dir=str(work), background=bg)
     t0 = time.perf_counter()
-    gaussians = fit(imgs, K, c2ws, xyz, rgb, train_cfg)
+    gaussians, app = fit_scene(imgs, K, c2ws, xyz, rgb, train_cfg)
     fit_time = time.perf_counter() - t0
     if not np.isfinite(gaussians.means.detach().cpu().numpy()).all():
         raise StageError(STAGE, "the fit diverged (NaN surfels)", fix="lower the learning rates")
     held_imgs, held_K, held_c2w = _load_images(cams, poses_dir, held_idx, cfg.eval_width)
-    ev = evaluate(gaussians, held_imgs, held_K, held_c2w, backend="numba", background=bg)
+    match = bool(cfg.train.exposure)
+    ev = evaluate(
+        gaussians, held_imgs, held_K, held_c2w, backend="numba", appearance=app, match_exposure=match
+    )
     every = max(1, len(imgs) // 4)
-    train_ev = evaluate(gaussians, imgs[::every], K, c2ws[::every], backend="numba", background=bg)
+    train_ev = evaluate(gaussians, imgs[::every], K, c2ws[::every], backend="numba", appearance=app,
+                        match_exposure=match)  # fmt: skip
     metrics = {
         "psnr": ev["psnr"],
         "ssim": ev["ssim"],
+        "psnr_raw": ev["psnr_raw"],
+        "exposure_matched": match,
+        "held_out_gains": ev["gains"],
         "psnr_train": train_ev["psnr"],
         "num_gaussians": int(gaussians.means.shape[0]),
         "fit_time_s": round(fit_time, 2),
@@ -244,15 +322,21 @@ def main(poses_dir, out_dir, cfg: SplatStageConfig | None = None, gt_dir=None) -
         "held_out_views": held_idx,
         "eval_size": list(held_imgs.shape[2:0:-1]),
         "iterations": cfg.train.iterations,
-        "background": [round(x, 4) for x in bg],
+        "background": [round(float(x), 4) for x in app.background(K, c2ws[0], 1, 1)[0, 0]],
+        "background_sh_degree": app.degree,
     }
     depth_mm = _depth_error_mm(gaussians, _gt_depth_frames(Path(gt_dir) if gt_dir else None))
     if depth_mm is not None:
         metrics["depth_error_mm_median"] = depth_mm
+    if cfg.planning_views:
+        views = planning_view_truth(Path(gt_dir) if gt_dir else None)
+        if views:
+            metrics.update(_planning_metrics(gaussians, app, views))
     schemas.check_metrics(STAGE, metrics)
     with atomic_path(out_dir, STAGE) as tmp:
         tmp.mkdir(parents=True)
         write_ply(tmp / "gaussians.ply", gaussians)
         (tmp / "metrics.json").write_text(dumps(metrics))
-        _preview(tmp / "preview.png", gaussians, held_imgs, held_K, held_c2w, cfg.preview_views, bg)
+        (tmp / "appearance.json").write_text(dumps(app.to_json()))
+        _preview(tmp / "preview.png", gaussians, held_imgs, held_K, held_c2w, cfg.preview_views, app)
     return metrics

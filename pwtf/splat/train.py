@@ -26,6 +26,7 @@ from torch import Tensor
 
 from pwtf.io import StageError, atomic_path
 
+from .appearance import Appearance, fold_mean_gain
 from .model import Gaussians, from_points
 from .render import render
 
@@ -105,6 +106,21 @@ class SplatTrainConfig:
     """Surfels below this opacity are pruned at each density-control round."""
     prune_scale: float = 0.1
     """Surfels larger than this x scene radius are pruned (floaters), from the 2nd round on."""
+    learn_background: bool = False
+    """Optimise the background (starting from ``background``) instead of keeping it fixed."""
+    bg_sh_degree: int = 0
+    """SH degree of the learned background as a function of the world ray direction (0 = one
+    colour; needs ``learn_background``)."""
+    lr_background: float = 5e-3
+    """Background SH LR."""
+    exposure: bool = False
+    """Learn one gain per training frame and channel (auto-exposure, white balance); the mean is
+    folded into the colours after the fit (see pwtf.splat.appearance)."""
+    lr_exposure: float = 2e-2
+    """Log-gain LR (each frame's gain only moves on the steps that render it)."""
+    clamp_render: bool = False
+    """Clamp the rendered frame to [0,1] in the loss, as the camera clips (saturated pixels then
+    pull no colour above white)."""
     checkpoint_dir: str | None = None
     """Folder for the resumable checkpoint; None disables checkpoints."""
     checkpoint_every: int = 500
@@ -260,8 +276,10 @@ def _config_dict(cfg: SplatTrainConfig) -> dict:
     return d
 
 
-def _save_checkpoint(path: Path, it, g, opt, grad_acc, grad_cnt, gen, cfg, order, rounds):
+def _save_checkpoint(path: Path, it, g, opt, grad_acc, grad_cnt, gen, cfg, order, rounds, app=None):
     state = {
+        "appearance": app.state_dict() if app is not None else {},
+        "appearance_optimizer": app.optimizer.state_dict() if app is not None and app.optimizer else {},
         "iteration": it,
         "order": list(order),
         "rounds": rounds,
@@ -334,6 +352,22 @@ def fit(
     Returns:
         The fitted :class:`Gaussians` (detached, on ``cfg.device``).
     """
+    return fit_scene(images, K, c2ws, init_points, init_colors, cfg, callback=callback, history=history)[0]
+
+
+def fit_scene(
+    images,
+    K,
+    c2ws,
+    init_points,
+    init_colors,
+    cfg: SplatTrainConfig | None = None,
+    *,
+    callback=None,
+    history=None,
+) -> tuple[Gaussians, Appearance]:
+    """:func:`fit`, also returning the learned :class:`Appearance` (background, per-frame gains;
+    the gains' mean already folded into the surfel colours and background)."""
     cfg = cfg or SplatTrainConfig()
     prev_threads = torch.get_num_threads()
     torch.set_num_threads(max(1, int(cfg.num_threads)))
@@ -341,6 +375,44 @@ def fit(
         return _fit(images, K, c2ws, init_points, init_colors, cfg, callback, history)
     finally:
         torch.set_num_threads(prev_threads)
+
+
+class _AppearanceState:
+    """Trainable appearance: background SH (one tensor each) and one (3,) log gain per view (so
+    Adam moves a view's gain only on the steps that render it)."""
+
+    def __init__(self, cfg: SplatTrainConfig, V: int, dev):
+        self.active = bool(cfg.learn_background or cfg.exposure)
+        deg = cfg.bg_sh_degree if cfg.learn_background else 0
+        a = Appearance.create(cfg.background, deg, 0, device=dev)
+        self.bg_dc, self.bg_rest = a.bg_dc, a.bg_rest
+        self.gains = [torch.zeros(3, device=dev) for _ in range(V if cfg.exposure else 0)]
+        groups = []
+        if cfg.learn_background:
+            self.bg_dc.requires_grad_(True)
+            self.bg_rest.requires_grad_(True)
+            groups.append({"params": [self.bg_dc, self.bg_rest], "lr": cfg.lr_background})
+        if self.gains:
+            for t in self.gains:
+                t.requires_grad_(True)
+            groups.append({"params": self.gains, "lr": cfg.lr_exposure})
+        self.optimizer = torch.optim.Adam(groups, lr=0.0, eps=1e-15) if groups else None
+
+    def appearance(self) -> Appearance:
+        lg = torch.stack(self.gains) if self.gains else self.bg_dc.new_zeros(0, 3)
+        return Appearance(self.bg_dc, self.bg_rest, lg)
+
+    def state_dict(self) -> dict:
+        return self.appearance().state_dict()
+
+    def load(self, state: dict, opt_state: dict):
+        with torch.no_grad():
+            self.bg_dc.copy_(state["bg_dc"])
+            self.bg_rest.copy_(state["bg_rest"])
+            for i, t in enumerate(self.gains):
+                t.copy_(state["log_gains"][i])
+        if self.optimizer is not None and opt_state:
+            self.optimizer.load_state_dict(opt_state)
 
 
 def _fit(images, K, c2ws, init_points, init_colors, cfg, callback, history):
@@ -371,6 +443,8 @@ def _fit(images, K, c2ws, init_points, init_colors, cfg, callback, history):
     start, rounds = 0, 0
     order: list[int] = []
     ckpt = Path(cfg.checkpoint_dir) / CKPT_NAME if cfg.checkpoint_dir else None
+    app = _AppearanceState(cfg, V, dev)
+    black = (0.0, 0.0, 0.0)
     if ckpt is not None and ckpt.is_file():
         state = _load_checkpoint(ckpt, cfg)
         g = Gaussians.from_state_dict(state["gaussians"]).to(dev).requires_grad_()
@@ -380,6 +454,8 @@ def _fit(images, K, c2ws, init_points, init_colors, cfg, callback, history):
         gen.set_state(state["generator"])
         torch.set_rng_state(state["torch_rng"])
         start, rounds, order = int(state["iteration"]), int(state["rounds"]), list(state["order"])
+        if app.active:
+            app.load(state["appearance"], state.get("appearance_optimizer", {}))
     means_lr0, means_lr1 = cfg.lr_means * radius, cfg.lr_means_final * radius
     bar = tqdm(
         range(start, cfg.iterations),
@@ -402,11 +478,17 @@ def _fit(images, K, c2ws, init_points, init_colors, cfg, callback, history):
         view = g
         if g.sh_rest.shape[1] and degree < cfg.sh_degree:
             view = g.replace(sh_rest=g.sh_rest[:, : (degree + 1) ** 2 - 1])
-        out = render(view, Ks[v], cams[v], W, H, backend=cfg.backend, background=cfg.background,
+        out = render(view, Ks[v], cams[v], W, H, backend=cfg.backend,
+                     background=black if app.active else cfg.background,
                      max_per_pixel=cfg.max_per_pixel)  # fmt: skip
         gt = imgs[v]
-        l1 = (out.rgb - gt).abs().mean()
-        s = ssim(out.rgb, gt)
+        pred = out.rgb
+        if app.active:
+            pred = app.appearance().composite(pred, out.alpha, Ks[v], cams[v], v if app.gains else None)
+        if cfg.clamp_render:
+            pred = pred.clamp(0, 1)
+        l1 = (pred - gt).abs().mean()
+        s = ssim(pred, gt)
         loss = (1 - cfg.ssim_lambda) * l1 + cfg.ssim_lambda * (1 - s)
         stats = {"iteration": it, "l1": float(l1.detach()), "ssim": float(s.detach())}
         if it >= cfg.reg_from_iter and (cfg.normal_lambda > 0 or cfg.dist_lambda > 0):
@@ -425,7 +507,7 @@ def _fit(images, K, c2ws, init_points, init_colors, cfg, callback, history):
             )
         loss.backward()
         stats["loss"] = float(loss.detach())
-        stats["psnr"] = psnr(out.rgb.detach(), gt)
+        stats["psnr"] = psnr(pred.detach(), gt)
         grad = g.means.grad
         if grad is not None and cfg.densify_from_iter <= it < cfg.densify_until_iter:
             with torch.no_grad():
@@ -437,6 +519,9 @@ def _fit(images, K, c2ws, init_points, init_colors, cfg, callback, history):
                 grad_cnt[vis] += 1
         opt.step()
         opt.zero_grad(set_to_none=True)
+        if app.optimizer is not None:
+            app.optimizer.step()
+            app.optimizer.zero_grad(set_to_none=True)
         step = it + 1
         if (
             cfg.densify_from_iter < step <= cfg.densify_until_iter
@@ -454,11 +539,11 @@ def _fit(images, K, c2ws, init_points, init_colors, cfg, callback, history):
         if it % 10 == 0 or step == cfg.iterations:
             bar.set_postfix(loss=f"{stats['loss']:.4f}", psnr=f"{stats['psnr']:.2f}", n=len(g))
         if ckpt is not None and (step % cfg.checkpoint_every == 0 or step == cfg.iterations):
-            _save_checkpoint(ckpt, step, g, opt, grad_acc, grad_cnt, gen, cfg, order, rounds)
+            _save_checkpoint(ckpt, step, g, opt, grad_acc, grad_cnt, gen, cfg, order, rounds, app)
         if callback is not None:
             callback(it, stats)
     bar.close()
-    return g.detach()
+    return fold_mean_gain(g.detach(), app.appearance().detach())
 
 
 # --- evaluation --------------------------------------------------------------------------------
@@ -472,19 +557,39 @@ def evaluate(
     *,
     backend: str = "torch",
     background=(0.0, 0.0, 0.0),
+    appearance: Appearance | None = None,
+    match_exposure: bool = False,
 ) -> dict:
     """PSNR / SSIM per view and averaged; with ``depths`` (V,H,W, metres, 0 or inf = unknown) also
     the median-depth error on pixels where both the truth and the render (alpha >= 0.5) have depth.
 
-    Returns a dict: psnr, ssim (means), psnr_per_view, ssim_per_view, and when depths are given
-    depth_abs_median, depth_abs_mean (metres), depth_coverage (fraction of valid truth pixels).
+    ``appearance`` (from :func:`fit_scene`) supplies the background per ray instead of
+    ``background``. ``match_exposure``: each frame's render is first scaled by its per-channel
+    least-squares gain (a frame not trained on has no learned exposure); ``psnr_raw`` is always
+    the unscaled figure.
+
+    Returns a dict: psnr, ssim (means), psnr_raw, psnr_per_view, ssim_per_view, gains, and when
+    depths are given depth_abs_median, depth_abs_mean (metres), depth_coverage (fraction of valid
+    truth pixels).
     """
+    from .appearance import matched_gain
+
     imgs, Ks, cams = _prep_views(images, K, c2ws, gaussians.device, gaussians.dtype)
     V, H, W, _ = imgs.shape
-    ps, ss, errs, cover = [], [], [], []
+    ps, ss, errs, cover, raw, gains = [], [], [], [], [], []
     for v in range(V):
-        out = render(gaussians, Ks[v], cams[v], W, H, backend=backend, background=background)
-        rgb = out.rgb.clamp(0, 1)
+        bg = background if appearance is None else (0.0, 0.0, 0.0)
+        out = render(gaussians, Ks[v], cams[v], W, H, backend=backend, background=bg)
+        rgb = out.rgb
+        if appearance is not None:
+            rgb = appearance.composite(rgb.to(appearance.bg_dc.device), out.alpha.to(appearance.bg_dc.device),
+                                       Ks[v], cams[v]).to(imgs.device)  # fmt: skip
+        rgb = rgb.clamp(0, 1)
+        raw.append(psnr(rgb, imgs[v]))
+        if match_exposure:
+            gain = matched_gain(rgb.cpu().numpy(), imgs[v].cpu().numpy())
+            gains.append([round(float(x), 4) for x in gain])
+            rgb = (rgb * torch.as_tensor(gain, dtype=rgb.dtype, device=rgb.device)).clamp(0, 1)
         ps.append(psnr(rgb, imgs[v]))
         ss.append(float(ssim(rgb, imgs[v])))
         if depths is not None:
@@ -493,7 +598,8 @@ def evaluate(
             both = valid & (out.alpha >= 0.5) & (out.median_depth > 0)
             errs.append((out.median_depth - d)[both].abs().cpu())
             cover.append(float(both.sum()) / max(1, int(valid.sum())))
-    res = {"psnr": float(np.mean(ps)), "ssim": float(np.mean(ss)), "psnr_per_view": ps, "ssim_per_view": ss}
+    res = {"psnr": float(np.mean(ps)), "ssim": float(np.mean(ss)), "psnr_raw": float(np.mean(raw)),
+           "psnr_per_view": ps, "ssim_per_view": ss, "gains": gains}  # fmt: skip
     if depths is not None:
         e = torch.cat(errs) if errs else torch.zeros(0)
         res["depth_abs_median"] = float(e.median()) if len(e) else float("nan")
