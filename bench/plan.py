@@ -164,8 +164,12 @@ def main() -> None:
                 fig["pool_start_s"] = round(time.perf_counter() - t0, 2)
                 pool.run(state, A[: 2 * args.workers], view=view, size=args.size, render_truncated=True)
                 t0 = time.perf_counter()
-                pool.run(state, A, view=view, size=args.size, render_truncated=True)
+                pooled = pool.run(state, A, view=view, size=args.size, render_truncated=True)
                 dt_pool = time.perf_counter() - t0
+                cpu_pool = sum(r.timings_s["cpu"] for r in pooled)
+                # How much of its cores the pool got: 1.0 = both workers busy all the time.
+                fig["pool_cpu_share"] = round(cpu_pool / (dt_pool * args.workers), 2)
+                fig["pool_speedup_cpu_time"] = round(cpu_rendered / (cpu_pool / args.workers), 2)
                 fig["pool_workers"] = args.workers
                 fig["pool_rendered_rollouts_per_s"] = round(len(A) / dt_pool, 2)
                 fig["pool_speedup_over_serial"] = round(dt_rendered / dt_pool, 2)
@@ -179,20 +183,21 @@ def main() -> None:
                 wall = time.perf_counter() - t0
         plan_s = wall - res.timings_s["critic"]
         n = res.rollouts
-        idle_est = n * fig["cpu_ms_per_rendered_rollout"] / 1000 / max(1, args.workers)
+        idle_est = res.timings_s["cpu"] / max(1, args.workers)  # CPU seconds the workers used
         fig["planning_step"] = {
             "candidates_x_iterations": f"{args.samples} x {args.iterations} at {args.size} px",
             "workers": args.workers,
             "wall_s_excluding_critic": round(plan_s, 2),
             "target_s": args.target_s,
             "meets_target": bool(plan_s <= args.target_s),
+            "cpu_s_in_workers": round(res.timings_s["cpu"], 2),
             "estimate_s_on_idle_cores": round(idle_est, 2),
             "estimate_meets_target": bool(idle_est <= args.target_s),
             "rollouts": n,
             "per_rollout_ms_summed_in_workers": {
                 k: round(1000 * v / n, 2)
                 for k, v in sorted(res.timings_s.items())
-                if k not in ("simulate", "critic")
+                if k not in ("simulate", "critic", "cpu")
             },
         }
         fig["load_average_1_5_15"] = [round(x, 2) for x in os.getloadavg()]

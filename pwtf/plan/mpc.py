@@ -192,32 +192,37 @@ def _held_z(tw, body: int) -> float:
 def grasp_trial(
     tw, critic, instruction: str, subtask: str, cfg: MpcConfig, render_fn: RenderFn, on_step=None
 ):
-    """After an action closed the fingers: lift a little; keep the grasp if it holds and the
-    critic confirms it, else open the fingers (all simulated). Returns (event, rollouts)."""
+    """After an action closed the fingers on an object: lift a little; keep the grasp if the
+    object stays between both fingers and rises with them and the critic confirms it, else open
+    the fingers again (all simulated). Closing on nothing is recorded and left alone (closed
+    fingers press and push). Returns (event, extra rollouts); ``event['fingers_closed']`` is the
+    finger state afterwards."""
     names = tw.lw.names()
     body = tw.robot.grasped()
     ev: dict[str, Any] = dict(kind="grasp_trial", object=names.get(body) if body is not None else None)
     done = []
     if body is None:
-        ev.update(held=False, confirmed=None, kept=False, why="nothing between both fingers after closing")
+        ev.update(held=False, confirmed=None, kept=False, fingers_closed=True)
+        ev["why"] = "nothing between both fingers after closing: no trial, the fingers stay closed"
+        return ev, done
+    z0 = _held_z(tw, body)
+    lift = execute(tw, None, [0, 0, cfg.grasp_lift_m, 0, 0, 0, 1], cfg.action, on_step)
+    done.append(lift)
+    rise = _held_z(tw, body) - z0
+    holds = tw.robot.grasped() == body and rise >= 0.5 * cfg.grasp_lift_m and not lift.truncated
+    ev.update(held=bool(holds), lift_m=cfg.grasp_lift_m, object_rise_m=float(rise))
+    if holds:
+        views = _context(tw, render_fn, cfg.context_size)
+        conf = critic.confirm_grasp(instruction, subtask, list(views.values()))
+        ev.update(confirmed=bool(conf.yes), request=conf.request_hash, fallback=conf.fallback)
+        ev["kept"] = bool(conf.yes)
+        ev["why"] = "held and confirmed" if conf.yes else "the critic did not confirm the grasp"
     else:
-        z0 = _held_z(tw, body)
-        lift = execute(tw, None, [0, 0, cfg.grasp_lift_m, 0, 0, 0, 1], cfg.action, on_step)
-        done.append(lift)
-        rise = _held_z(tw, body) - z0
-        holds = tw.robot.grasped() == body and rise >= 0.5 * cfg.grasp_lift_m and not lift.truncated
-        ev.update(held=bool(holds), lift_m=cfg.grasp_lift_m, object_rise_m=float(rise))
-        if holds:
-            views = _context(tw, render_fn, cfg.context_size)
-            conf = critic.confirm_grasp(instruction, subtask, list(views.values()))
-            ev.update(confirmed=bool(conf.yes), request=conf.request_hash, fallback=conf.fallback)
-            ev["kept"] = bool(conf.yes)
-            ev["why"] = "held and confirmed" if conf.yes else "the critic did not confirm the grasp"
-        else:
-            ev.update(confirmed=None, kept=False)
-            ev["why"] = "lost in the lift" if not lift.truncated else f"lift truncated: {lift.reason}"
+        ev.update(confirmed=None, kept=False)
+        ev["why"] = "lost in the lift" if not lift.truncated else f"lift truncated: {lift.reason}"
     if not ev["kept"]:
         done.append(execute(tw, None, [0, 0, 0, 0, 0, 0, 0], cfg.action, on_step))  # open again
+    ev["fingers_closed"] = bool(ev["kept"])
     return ev, done
 
 
@@ -405,11 +410,13 @@ def run_episode(
             events: list[dict[str, Any]] = []
             cmd_closed = bool(res.action[6] >= 0.5)
             t0 = time.perf_counter()
-            if cmd_closed and not closed and cfg.grasp_trials:
+            twin_state = rename_state(capture(tw.lw), names)
+            done_now = bool(task.success(twin_state, goal))
+            if cmd_closed and not closed and cfg.grasp_trials and not done_now:
                 ev, extra = grasp_trial(tw, critic, instruction, subtask, cfg, render_fn, rec.on_step)
                 events.append(ev)
                 motions += extra
-                cmd_closed = bool(ev["kept"])
+                cmd_closed = bool(ev["fingers_closed"])
             elif not cmd_closed and closed and held is not None and cfg.grasp_trials:
                 events.append(release_check(tw, critic, instruction, subtask, held, cfg, render_fn))
             timings["gripper_events"] = time.perf_counter() - t0

@@ -62,7 +62,10 @@ class LayeredConfig:
     backend: str = "numba"
     """pwtf.splat.render backend: 'numba' (CPU), 'torch' or 'gsplat' (CUDA)."""
     max_gaussians_per_mesh: int = 60000
-    """Cap on the surfels sampled from one mesh."""
+    """Cap on the surfels sampled from one static mesh."""
+    max_gaussians_per_part: int = 15000
+    """Cap on the surfels sampled for one movable part (its spacing grows to fit): a moved part is
+    re-rendered per candidate."""
 
 
 @dataclass
@@ -152,13 +155,17 @@ def _urdf_visuals(urdf: Path) -> dict[str, list[tuple[np.ndarray, object]]]:
     return out
 
 
-def sample_mesh_gaussians(meshes, spacing: float, cfg: LayeredConfig, seed: int = 0):
+def sample_mesh_gaussians(meshes, spacing: float, cfg: LayeredConfig, seed: int = 0, cap: int | None = None):
     """Surfels on the surfaces of ``meshes`` [(4x4 transform, trimesh)], tangent to the faces,
-    coloured from the texture or vertex colours; None when there is no surface."""
+    coloured from the texture or vertex colours, at most ``cap`` in all; None when there is no
+    surface."""
     import trimesh
 
     from pwtf.splat import from_points
 
+    cap = cap or cfg.max_gaussians_per_mesh * max(1, len(meshes))
+    area = sum(m.area for _, m in meshes)
+    spacing = max(spacing, float(np.sqrt(area / cap))) if area > 0 else spacing
     pts, cols, nrm = [], [], []
     for k, (T, mesh) in enumerate(meshes):
         n = int(np.clip(mesh.area / spacing**2, 16, cfg.max_gaussians_per_mesh))
@@ -167,6 +174,8 @@ def sample_mesh_gaussians(meshes, spacing: float, cfg: LayeredConfig, seed: int 
         except Exception:  # noqa: BLE001 - meshes without usable colours: sample grey
             x, fi = trimesh.sample.sample_surface(mesh, n, seed=seed + k)
             c = None
+        if c is None and getattr(mesh.visual, "kind", None) == "vertex":
+            c = mesh.visual.vertex_colors[mesh.faces[fi]][..., :3].mean(1)  # the face's mean colour
         c = np.full((len(x), 3), 160, np.uint8) if c is None else np.asarray(c)[:, :3].astype(np.uint8)
         pts.append(x @ T[:3, :3].T + T[:3, 3])
         nrm.append(mesh.face_normals[fi] @ T[:3, :3].T)
@@ -200,6 +209,12 @@ def scene_splats(tw, cfg: LayeredConfig | None = None) -> SceneSplats:
     if twin.background_gaussians:
         static.append(read_ply(base / twin.background_gaussians))
         used.add("twin")
+    elif twin.background_urdf and "background" in tw.bodies:
+        meshes = [m for ms in _urdf_visuals(base / twin.background_urdf).values() for m in ms]
+        g = sample_mesh_gaussians(meshes, cfg.background_spacing_m, cfg, seed=7) if meshes else None
+        if g is not None:
+            static.append(_transformed(g, part_pose(cid, tw.bodies["background"], -1)))
+            used.add("mesh_samples")
     for o in twin.objects:
         body = tw.bodies[o.name]
         n_links = p.getNumJoints(body, physicsClientId=cid)
@@ -221,11 +236,13 @@ def scene_splats(tw, cfg: LayeredConfig | None = None) -> SceneSplats:
             meshes = visuals.get(lname, [])
             if not meshes:
                 continue
+            part = moving and (o.movable or link >= 0)
             spacing = cfg.object_spacing_m if moving else cfg.background_spacing_m
-            g = sample_mesh_gaussians(meshes, spacing, cfg, seed=body * 101 + link + 1)
+            cap = cfg.max_gaussians_per_part if part else None
+            g = sample_mesh_gaussians(meshes, spacing, cfg, seed=body * 101 + link + 1, cap=cap)
             if g is None:
                 continue
-            if moving and (o.movable or link >= 0):
+            if part:
                 parts.append(Part(o.name if link < 0 else f"{o.name}/{lname}", body, link, g))
             else:
                 static.append(_transformed(g, part_pose(cid, body, link)))

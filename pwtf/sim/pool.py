@@ -87,12 +87,14 @@ class Runner:
         sid = self.use_state(state_file)
         out = []
         for a in np.asarray(actions, float).reshape(-1, 7):
+            c0 = time.process_time()
             r = execute(self.tw, sid, a, self.action_cfg)
             if view is not None and (render_truncated or not r.truncated):
                 t = time.perf_counter()
                 r.image = self.render_fn(self.tw, view, size)
                 r.timings_s["render"] = time.perf_counter() - t
                 r.timings_s.update(getattr(self.render_fn, "last_timings", {}))
+            r.timings_s["cpu"] = time.process_time() - c0  # this process's CPU: rollout + render
             out.append(r)
         return out
 

@@ -139,7 +139,7 @@ def test_grasp_trial_keeps_a_held_confirmed_grasp(over_cucumber, confirm):
         assert tw.robot.gripper_width() > 0.07 and abs(z - pos[2]) < 0.005
 
 
-def test_grasp_trial_on_nothing_opens_again(cucumber_twin):
+def test_closing_on_nothing_is_no_grasp_trial(cucumber_twin):
     tw = load(cucumber_twin[1])
     try:
         body = tw.bodies["cucumber"]
@@ -148,7 +148,8 @@ def test_grasp_trial_on_nothing_opens_again(cucumber_twin):
         execute(tw, None, [0, 0, 0, 0, 0, 0, 1])
         ev, motions = grasp_trial(tw, OracleCritic(lambda o: 0.0), "i", "s", MpcConfig(), blank_render)
         assert not ev["held"] and not ev["kept"] and ev["confirmed"] is None and "nothing" in ev["why"]
-        assert len(motions) == 1 and tw.robot.gripper_width() > 0.07
+        # No lift, no reopening: closed fingers press and push.
+        assert motions == [] and ev["fingers_closed"] and tw.robot.gripper_width() < 0.01
         assert np.allclose(base_pose(tw.client, body)[0], pos, atol=1e-3)
     finally:
         tw.close()
