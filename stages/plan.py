@@ -11,6 +11,11 @@ Two ways to run it, over the same conf/ tree and schema:
         resolved config under sweeps/<time>/<job>/ (outside DVC's outputs), plus
         sweeps/<time>/summary.md. Add `hydra/launcher=joblib` (pip install hydra-joblib-launcher)
         to run jobs on several cores; a cluster launcher (e.g. submitit) plugs in the same way.
+
+The paper's ablations are flags of plan.mpc (recorded in episode.json under ``config``):
+``plan.mpc.fixed_view=top`` (w/o views), ``plan.mpc.use_subtasks=false`` (w/o subtasks),
+``plan.mpc.cem.refit=false`` (w/o CEM). ``plan.mpc.renderer=layered`` draws futures from the
+twin's Gaussians with the gripper by pybullet (pwtf.sim.layered; default ``tiny``: TinyRenderer).
 """
 
 import sys
