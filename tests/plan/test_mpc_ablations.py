@@ -59,27 +59,44 @@ def test_refit_false_executes_the_first_selections_mean(spacebar_twin):
         assert not np.allclose(without.action, with_cem.action)
 
 
-def test_fixed_view_and_no_subtasks_change_the_episode(spacebar_twin, tmp_path):
+CRITIC = {"backend": "oracle", "defaults": {"subtasks": ["reach the spacebar", "press the spacebar"]}}
+
+
+@pytest.fixture(scope="module")
+def free_episode(spacebar_twin, tmp_path_factory):
+    """Two steps with every choice left to the critic (no ablation)."""
     world_json, twin_json = spacebar_twin
-    critic = {"backend": "oracle", "defaults": {"subtasks": ["reach the spacebar", "press the spacebar"]}}
-    free = plan(twin_json, world_json, tmp_path / "free", critic, _tiny())
-    fixed = plan(
-        twin_json, world_json, tmp_path / "fixed", critic, _tiny(fixed_view="top", use_subtasks=False)
-    )
-    # The critic chooses views (never the same twice in a row) and subtasks from its decomposition.
+    return plan(twin_json, world_json, tmp_path_factory.mktemp("free") / "ep", CRITIC, _tiny())
+
+
+def test_fixed_view_renders_every_step_from_that_view(spacebar_twin, free_episode, tmp_path):
+    world_json, twin_json = spacebar_twin
+    free = free_episode
+    fixed = plan(twin_json, world_json, tmp_path / "fixed", CRITIC, _tiny(fixed_view="top"))
+    # The critic chooses views, never the same twice in a row; w/o views: always 'top', and the
+    # critic is never asked for a view (one request fewer per step).
     assert free.steps[0].view != free.steps[1].view
+    assert [s.view for s in fixed.steps] == ["top", "top"]
+    assert [len(s.requests) for s in fixed.steps] == [len(s.requests) - 1 for s in free.steps]
+    again = schemas.load(tmp_path / "fixed" / "episode.json", Episode)
+    assert again.config["fixed_view"] == "top" and free.config["fixed_view"] == ""
+    with pytest.raises(StageError, match="fixed_view"):
+        plan(twin_json, world_json, tmp_path / "bad", CRITIC, _tiny(fixed_view="ceiling"))
+
+
+def test_without_subtasks_the_instruction_is_the_only_goal(spacebar_twin, free_episode, tmp_path):
+    world_json, twin_json = spacebar_twin
+    free = free_episode
+    alone = plan(twin_json, world_json, tmp_path / "alone", CRITIC, _tiny(use_subtasks=False))
+    # With subtasks: the critic's decomposition, and each step works on one of them.
     assert free.subtasks == ["reach the spacebar", "press the spacebar"]
     assert {s.subtask for s in free.steps} <= set(free.subtasks)
-    # w/o views: always the top view, no view request; w/o subtasks: the instruction is the goal.
-    assert [s.view for s in fixed.steps] == ["top", "top"]
-    assert fixed.subtasks == [fixed.instruction] and {s.subtask for s in fixed.steps} == {fixed.instruction}
-    assert sum(len(s.requests) for s in fixed.steps) < sum(len(s.requests) for s in free.steps)
-    # Recorded in episode.json.
-    again = schemas.load(tmp_path / "fixed" / "episode.json", Episode)
-    assert again.config["fixed_view"] == "top" and again.config["use_subtasks"] is False
-    assert again.config["cem"]["refit"] is True
-    with pytest.raises(StageError, match="fixed_view"):
-        plan(twin_json, world_json, tmp_path / "bad", critic, _tiny(fixed_view="ceiling"))
+    # w/o subtasks: no decompose / current-subtask requests; every step's goal is the instruction.
+    assert alone.subtasks == [alone.instruction]
+    assert {s.subtask for s in alone.steps} == {alone.instruction}
+    assert sum(len(s.requests) for s in alone.steps) == sum(len(s.requests) for s in free.steps) - 3
+    again = schemas.load(tmp_path / "alone" / "episode.json", Episode)
+    assert again.config["use_subtasks"] is False and again.config["cem"]["refit"] is True
 
 
 def test_episode_media_and_progress(spacebar_twin, tmp_path):
