@@ -56,3 +56,45 @@ def test_layers_agree_with_full_render_and_reuse_unmoved_objects(runner):
     # Every candidate starts from the saved state: the cucumber is back, nothing is re-rendered.
     r.run(state, [[0.0, 0.0, 0.0, 0, 0, 0, 0]], view=view, size=SIZE)
     assert ren.rerendered == 1
+
+
+def test_twin_splats_are_read_in_object_frames(cucumber_twin, tmp_path):
+    """A twin that carries Gaussians (as the reconstructed twin does: object-local PLYs) renders
+    like the same Gaussians sampled from its meshes."""
+    import json
+    import shutil
+
+    from pwtf.sim.layered import _urdf_visuals, sample_mesh_gaussians
+    from pwtf.splat import write_ply
+    from pwtf.twin.load import load
+
+    cfg = LayeredConfig(background_spacing_m=0.01, object_spacing_m=0.004)
+    src = cucumber_twin[1].parent
+    dst = tmp_path / "twin"
+    shutil.copytree(src, dst)
+    data = json.loads((dst / "twin.json").read_text())
+    tw = load(src / "twin.json")
+    try:
+        view = tw.view("front")
+        meshed = LayeredRenderer(cfg)
+        ref = meshed(tw, view, SIZE)
+        for o in data["objects"]:
+            body = tw.bodies[o["name"]]
+            meshes = _urdf_visuals(dst / o["urdf"])[o["name"]]
+            spacing = cfg.object_spacing_m if o["movable"] else cfg.background_spacing_m
+            cap = cfg.max_gaussians_per_part if o["movable"] else None
+            g = sample_mesh_gaussians(meshes, spacing, cfg, seed=body * 101, cap=cap)
+            rel = f"objects/{o['name']}/gaussians.ply"
+            write_ply(dst / rel, g)
+            o["gaussians"] = rel
+    finally:
+        tw.close()
+    (dst / "twin.json").write_text(json.dumps(data))
+    tw = load(dst / "twin.json")
+    try:
+        splatted = LayeredRenderer(cfg)
+        img = splatted(tw, tw.view("front"), SIZE)
+        assert splatted.splats.source == "twin"
+        assert psnr(img, ref) > 40
+    finally:
+        tw.close()
