@@ -35,8 +35,12 @@ def _twin_json(paths: ScenePaths, which: str) -> Path:
         raise StageError("plan", f"plan.twin must be 'ground_truth' or 'reconstruction', got {which!r}")
     twin = paths.stage(folder) / "twin.json"
     if not twin.is_file():
-        raise StageError("plan", "the twin to plan in is missing", twin,
-                         f"run `dvc repro {folder}@{paths.scene}` or `dvc pull {folder}@{paths.scene}`")
+        raise StageError(
+            "plan",
+            "the twin to plan in is missing",
+            twin,
+            f"run `dvc repro {folder}@{paths.scene}` or `dvc pull {folder}@{paths.scene}`",
+        )
     return twin
 
 
@@ -46,8 +50,11 @@ def run_plan(plan_cfg, paths: ScenePaths, out_dir: Path):
 
     manifest, _ = load_scene(paths.scan, "plan")
     if not manifest.ground_truth:
-        raise StageError("plan", "planning a capture needs a task goal; only synthetic scenes have one so far",
-                         paths.scan / "scene.json")
+        raise StageError(
+            "plan",
+            "planning a capture needs a task goal; only synthetic scenes have one so far",
+            paths.scan / "scene.json",
+        )
     # The oracle reads only the task's goal specification from world.json, never object states.
     world_json = paths.scan / manifest.ground_truth / "world.json"
     mpc = as_dataclass(MpcConfig, plan_cfg.mpc)
@@ -60,8 +67,10 @@ def run_plan(plan_cfg, paths: ScenePaths, out_dir: Path):
 def body(cfg, paths):
     out = paths.stage("episodes") / cfg.plan.method
     episode = run_plan(cfg.plan, paths, out)
-    return (f"{cfg.plan.method}: {len(episode.steps)} steps, success in twin {episode.success_in_twin}, "
-            f"critic {episode.critic} -> {out}")
+    return (
+        f"{cfg.plan.method}: {len(episode.steps)} steps, success in twin {episode.success_in_twin}, "
+        f"critic {episode.critic} -> {out}"
+    )
 
 
 def sweep_main():
@@ -89,9 +98,17 @@ def sweep_main():
             raise SystemExit(2) from exc
         (out / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
         overrides = dict(o.split("=", 1) for o in hc.overrides.task if "=" in o)
-        write_json(out / RESULT, {"overrides": overrides, "success_in_twin": episode.success_in_twin,
-                                  "steps": len(episode.steps), "wall_time_s": time.perf_counter() - t0,
-                                  "critic": episode.critic}, "plan")
+        write_json(
+            out / RESULT,
+            {
+                "overrides": overrides,
+                "success_in_twin": episode.success_in_twin,
+                "steps": len(episode.steps),
+                "wall_time_s": time.perf_counter() - t0,
+                "critic": episode.critic,
+            },
+            "plan",
+        )
         if hc.mode.name == "MULTIRUN":
             print(summarize(out.parent).read_text())
 
