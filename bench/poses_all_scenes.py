@@ -4,7 +4,8 @@
         [--times LOG ...]
 
 Reads ``data/poses/<scene>/metrics.json`` of each workspace (the scenes listed in its
-``pipeline.yaml``; a listed scene without metrics is reported as missing), and the resolution,
+``pipeline.yaml``; a scene is taken from the first workspace that has its metrics, and one that
+none has is reported as missing), and the profile (``pipeline.yaml``) and the resolution,
 frame and keyframe counts from ``data/config/<scene>/{scan,poses}.yaml``. Each scene is checked
 against the issue's targets for the default synthetic scenes: every keyframe registered, median
 centre error <= 3 mm, median rotation error <= 0.3 deg, |scale error| <= 0.5 %. Prints the table
@@ -56,6 +57,10 @@ def read_times(logs: list[Path]) -> dict[str, tuple[int, float]]:
     return out
 
 
+def _num(v, fmt: str) -> str:
+    return "missing" if v is None else format(v, fmt)
+
+
 def scene_row(ws: Path, scene: str, times: dict) -> dict:
     """One scene's figures and its failures against the targets."""
     scan = _yaml(ws / "data" / "config" / scene / "scan.yaml").get("scan", {})
@@ -96,11 +101,11 @@ def scene_row(ws: Path, scene: str, times: dict) -> dict:
     if m["registered"] < m["total"]:
         row["fail"].append(f"registered {m['registered']}/{m['total']}")
     if row["c_med"] is None or row["c_med"] > TARGETS["center_mm_median"]:
-        row["fail"].append(f"centre median {row['c_med']} mm")
+        row["fail"].append(f"centre median {_num(row['c_med'], '.2f')} mm")
     if row["r_med"] is None or row["r_med"] > TARGETS["rotation_deg_median"]:
-        row["fail"].append(f"rotation median {row['r_med']} deg")
+        row["fail"].append(f"rotation median {_num(row['r_med'], '.3f')} deg")
     if row["scale"] is None or abs(row["scale"]) > TARGETS["scale_pct_abs"]:
-        row["fail"].append(f"scale error {row['scale']} %")
+        row["fail"].append(f"scale error {_num(row['scale'], '+.3f')} %")
     return row
 
 
@@ -117,18 +122,23 @@ def table(rows: list[dict]) -> str:
         cells = [r["scene"], r["setup"]] + [_cell(r.get(k), f) for k, _, f in COLUMNS]
         cells.append("ok" if not r["fail"] else "**" + "; ".join(r["fail"]) + "**")
         lines.append("| " + " | ".join(cells) + " |")
-    # min / median / max of the numeric columns (registered: as a fraction)
-    for name, fn in (("min", np.min), ("median", np.median), ("max", np.max)):
-        cells = [f"*{name}*", f"{len(rows)} scenes"]
-        for k, _, f in COLUMNS:
-            if k == "reg":
-                vals = [r["n_reg"] / r["n_total"] for r in rows if "n_reg" in r]
-                cells.append(f"{100 * fn(vals):.0f} %" if vals else "–")
-                continue
-            vals = [r[k] for r in rows if r.get(k) is not None]
-            cells.append(_cell(float(fn(vals)) if vals else None, f))
-        cells.append("")
-        lines.append("| " + " | ".join(cells) + " |")
+    # min / median / max of the numeric columns per profile (registered: as a fraction)
+    for profile in sorted({r["profile"] for r in rows}):
+        group = [r for r in rows if r["profile"] == profile and "n_reg" in r]
+        if not group:
+            continue
+        for name, fn in (("min", np.min), ("median", np.median), ("max", np.max)):
+            cells = [f"*{profile} {name}*", f"{len(group)} scenes"]
+            for k, _, f in COLUMNS:
+                if k == "reg":
+                    vals = [r["n_reg"] / r["n_total"] for r in group]
+                    cells.append(f"{100 * fn(vals):.0f} %")
+                    continue
+                vals = [r[k] for r in group if r.get(k) is not None]
+                cells.append(_cell(float(fn(vals)) if vals else None, f))
+            n_ok = sum(not r["fail"] for r in group)
+            cells.append(f"{n_ok}/{len(group)} ok" if name == "min" else "")
+            lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -140,17 +150,20 @@ def main(argv=None) -> int:
     ap.add_argument("--times", nargs="*", type=Path, default=[], help="runner logs with END lines")
     args = ap.parse_args(argv)
     times = read_times(args.times)
-    rows = []
+    by_scene: dict[str, dict] = {}  # a scene's row from the first workspace that has its metrics
     for ws in args.workspaces:
         pipe = _yaml(ws / "pipeline.yaml")
         scenes = pipe.get("scenes") or sorted(p.name for p in (ws / "data" / "poses").glob("*"))
         for s in scenes:
             row = scene_row(ws, s, times)
             row["profile"] = pipe.get("profile", "?")
-            rows.append(row)
+            row["setup"] = f"{row['profile']}: {row['setup']}"
+            if s not in by_scene or ("n_reg" in row and "n_reg" not in by_scene[s]):
+                by_scene[s] = row
+    rows = list(by_scene.values())
     rows.sort(key=lambda r: (r["scene"].rsplit("_s", 1)[-1] != "0", r["scene"]))
     fails = [r for r in rows if r["fail"]]
-    profiles = sorted({f"{r['profile']} ({r['setup']})" for r in rows})
+    profiles = sorted({r["setup"] for r in rows})
     parts = [
         "# poses stage on every synthetic scene",
         "",
