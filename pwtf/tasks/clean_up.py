@@ -16,7 +16,7 @@ from pwtf.synth import objects_more as O
 from pwtf.synth import world as W
 from pwtf.tasks import register_task
 from pwtf.tasks.base import Layout, Task
-from pwtf.tasks.more_common import carry_yaws, poses, reach, rot, yaw_of
+from pwtf.tasks.more_common import carry_yaws, poses, rot, yaw_of
 from pwtf.tasks.state import SceneState
 
 DOWN_TOL = 0.004
@@ -69,17 +69,25 @@ class CleanUp(Task):
         return gap < 0.0 and low < DOWN_TOL
 
     def progress(self, state: SceneState, goal: dict) -> float:
-        """0.2 reach the sponge, 0.6 carry it over the spill, 0.2 lower it onto the spill."""
+        """Dense and staged: the open gripper comes down onto the sponge (a funnel distance over
+        the whole table, fingers across its width), holds it, carries it above the table to over
+        the spill and sets it down there; 1.0 only on success (the criterion does not ask for a
+        release). See :func:`pwtf.tasks.more_common.staged`."""
+        from pwtf.tasks.more_common import approach, funnel_cost, holding, staged
+
         if self.success(state, goal):
             return 1.0
-        s = np.asarray(state.objects[goal["object"]].position)
-        c = np.asarray(goal["spill_center"])
+        sp = state.objects[goal["object"]]
+        s = np.asarray(sp.position, float)
+        hz = goal["sponge_half_extents"][2]
+        grasp = np.array([s[0], s[1], max(s[2] + hz, 0.016)])
+        c = np.asarray(goal["spill_center"], float)
         d0 = max(goal["start_distance_xy"], 1e-6)
-        carried = float(np.clip(1.0 - np.hypot(*(s[:2] - c)) / d0, 0.0, 1.0))
-        gap, low = self._measure(state, goal)
-        lowered = float(gap < 0.0) * float(np.clip(1.0 - (low - DOWN_TOL) / 0.1, 0.0, 1.0))
-        score = 0.2 * max(reach(state, s), carried) + 0.6 * carried + 0.2 * lowered
-        return float(np.clip(score, 0.0, 0.95))
+        if not holding(state, goal["object"], grasp):
+            pushed = float(np.clip(1.0 - np.hypot(*(s[:2] - c)) / d0, 0.0, 1.0))
+            return staged(False, 0.8 * approach(state, grasp, yaw_of(sp.quaternion)) + 0.2 * pushed, 0.0)
+        cost = funnel_cost(s, [c[0], c[1], 0.0], 0.05, 0.5 * goal["spill_radius"])
+        return staged(True, 0.0, 1.0 - cost / (d0 + 0.2))
 
     def scripted_solution(self, world: World, state: SceneState | None = None) -> list:
         """Grasp the sponge across its width, set it down on the spill and wipe (ends pressing)."""

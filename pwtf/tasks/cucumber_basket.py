@@ -66,30 +66,27 @@ class CucumberBasket(Task):
         return bool(inside and not state.touching(goal["object"], "robot"))
 
     def progress(self, state: SceneState, goal: dict) -> float:
-        """Dense: reach the cucumber, hold it up, carry it over the basket, lower it in.
+        """Dense and staged: the open gripper comes down onto the cucumber (never flat: a funnel
+        distance over the whole table, the fingers turned across it), holds it, carries it above
+        the rim to over the basket and lowers it in; 1.0 only on success (released inside).
+        See :func:`pwtf.tasks.more_common.staged`."""
+        from pwtf.tasks.more_common import approach, funnel_cost, holding, staged
 
-        Weights: 0.15 reach (gripper within 30 cm), 0.15 lifted while touched by the robot,
-        0.5 carried (horizontal distance to the basket centre), 0.15 lowered into the basket;
-        1.0 only on success (released inside).
-        """
         if self.success(state, goal):
             return 1.0
         obj, box = state.objects[goal["object"]], state.objects[goal["container"]]
-        c, b = np.asarray(obj.position), np.asarray(box.position)
-        d0 = max(goal.get("start_distance_xy", goal["start_distance"]), 1e-6)
-        carried = float(np.clip(1.0 - np.hypot(*(c[:2] - b[:2])) / d0, 0.0, 1.0))
-        held = state.touching(goal["object"], "robot")
-        lifted = float(held and c[2] > goal.get("start_height", 0.0) + 0.01)
-        reach = 0.0
-        if state.robot is not None:
-            reach = float(
-                np.clip(1.0 - np.linalg.norm(np.asarray(state.robot.ee_position) - c) / 0.3, 0.0, 1.0)
-            )
-        local = _in_frame(c, b, box.quaternion)
+        c, b = np.asarray(obj.position, float), np.asarray(box.position, float)
+        grasp = np.array([c[0], c[1], max(c[2], 0.018)])
+        held = holding(state, goal["object"], grasp)
+        if not held:
+            # Resting in the basket but still touched: open the fingers (success) is all that is left.
+            return staged(False, approach(state, grasp, _yaw(obj.quaternion)), 0.0)
         hx, hy = goal["inner_half_extents"]
-        lowered = float(abs(local[0]) < hx and abs(local[1]) < hy and local[2] < goal["rim_z"])
-        score = 0.15 * max(reach, lifted) + 0.15 * lifted + 0.5 * carried + 0.15 * lowered
-        return float(np.clip(score, 0.0, 0.95))
+        target = self._target(b, goal["floor_z"]) + [0.0, 0.0, 0.01]
+        clear = goal["rim_z"] - goal["floor_z"] + 0.05
+        cost = funnel_cost(c, target, clear, 0.5 * min(hx, hy))
+        d0 = goal.get("start_distance_xy", goal["start_distance"]) + clear
+        return staged(True, 0.0, 1.0 - cost / max(d0 + 0.1, 1e-6))
 
     def scripted_solution(self, world: World, state: SceneState | None = None) -> list:
         from pwtf.sim.robot import Waypoint, down_quat

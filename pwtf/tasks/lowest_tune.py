@@ -16,7 +16,7 @@ from pwtf.synth import objects_more as O
 from pwtf.synth import world as W
 from pwtf.tasks import register_task
 from pwtf.tasks.base import Layout, Task
-from pwtf.tasks.more_common import head_point, held, point, poses, reach, rot, strike
+from pwtf.tasks.more_common import head_point, held, point, poses, rot, strike
 from pwtf.tasks.state import SceneState
 
 REGION = (0.34, 0.9, -0.28, 0.3)
@@ -82,16 +82,22 @@ class LowestTune(Task):
         )
 
     def progress(self, state: SceneState, goal: dict) -> float:
-        """0.2 reach the stick, 0.2 hold it, 0.4 bring the head over the longest bar, 0.2 lower it."""
+        """Dense and staged: the open gripper comes down onto the stick's handle (a funnel distance
+        over the whole table, fingers across the stick), holds it, brings the head above the
+        longest bar and down onto its centre; 1.0 only on success.
+        See :func:`pwtf.tasks.more_common.staged`."""
+        from pwtf.tasks.more_common import approach, funnel_cost, holding, staged, stick_grasp
+
         if self.success(state, goal):
             return 1.0
-        out, h = self.measure(state, goal)
-        s = state.objects[goal["stick"]].position
-        hold = float(held(state, goal["stick"]))
-        over = float(np.clip(1.0 - out / max(goal["start_distance_xy"], 1e-6), 0.0, 1.0))
-        low = hold * float(out < 0.5 * goal["head_radius"]) * float(np.clip(1.0 - h / 0.1, 0.0, 1.0))
-        score = 0.2 * max(reach(state, s), hold) + 0.2 * hold + 0.4 * hold * over + 0.2 * low
-        return float(np.clip(score, 0.0, 0.95))
+        grasp, axis = stick_grasp(state, goal)
+        if not holding(state, goal["stick"], grasp):
+            return staged(False, approach(state, grasp, axis), 0.0)
+        bar = state.objects[goal["target"]]
+        hx, hy, hz = goal["target_half_extents"]
+        target = point(bar.position, bar.quaternion, [0, 0, hz]) + [0.0, 0.0, goal["head_radius"] - 0.003]
+        cost = funnel_cost(head_point(state, goal), target, 0.08, 0.5 * goal["head_radius"])
+        return staged(True, 0.0, 1.0 - cost / (goal["start_distance_xy"] + 0.3))
 
     def scripted_solution(self, world: World, state: SceneState | None = None) -> list:
         """Stick across the bars from beyond the longest end, head on the longest bar's middle.

@@ -114,3 +114,78 @@ def strike(
         Waypoint("move", tuple(hand), o1, speed=0.03),
         Waypoint("wait", steps=30),
     ]
+
+
+# ----------------------------------------------------------------------------- staged progress
+# Dense, staged progress shared by the grasping tasks: approach (never flat: a distance over the
+# whole workspace, not a 30 cm window) -> hold -> the task's own carry/place/press/tilt stage.
+# Stages are ordered: any held state scores above every approach state, and every value stays
+# below 1 until the task's success criterion holds (the tasks add 1.0 on success).
+
+APPROACH_SCALE = 1.2
+"""Metres of funnel cost that map to zero approach score (the table is 1.2 m long)."""
+OPEN_WIDTH = 0.07
+"""Finger gap (m) above which the gripper counts as open while approaching."""
+HOLD_RADIUS = 0.05
+"""The grasp point (between the fingertips) within this of the object's grasp point counts as holding."""
+APPROACH_W, HOLD_W = 0.25, 0.3
+"""Progress of a perfect approach (not yet holding) and of holding with nothing else done."""
+
+
+def funnel_cost(pos, target, clear: float, radius: float, slope: float = 2.0) -> float:
+    """Cost of ``pos`` on the way to ``target`` coming down from above: horizontal distance plus
+    the vertical distance to a height that is ``clear`` above the target while far and drops to
+    it within ``radius`` (so descending beside the target, or sweeping low into it, costs)."""
+    pos, target = np.asarray(pos, float), np.asarray(target, float)
+    dxy = float(np.hypot(*(pos[:2] - target[:2])))
+    hover = min(clear, slope * max(dxy - radius, 0.0))
+    return dxy + abs(float(pos[2]) - (float(target[2]) + hover)) + hover
+
+
+def hand_axes(state: SceneState) -> tuple[float, float]:
+    """(hand yaw as :func:`pwtf.sim.robot.down_quat` defines it, tilt from pointing down, rad)."""
+    R = rot(state.robot.ee_quaternion)
+    return math.atan2(R[1, 0], R[0, 0]), math.acos(float(np.clip(-R[2, 2], -1.0, 1.0)))
+
+
+def approach(state: SceneState, grasp_point, axis_yaw: float | None = None, clear: float = 0.1) -> float:
+    """Dense score in [0, 1) of the open gripper coming down onto ``grasp_point`` (table frame)
+    from above, the fingers closing across ``axis_yaw`` (None: any yaw, e.g. a round cup)."""
+    if state.robot is None:
+        return 0.0
+    cost = funnel_cost(state.robot.ee_position, grasp_point, clear, 0.015)
+    yaw, tilt = hand_axes(state)
+    if axis_yaw is not None:
+        cost += 0.1 * abs(math.remainder(yaw - axis_yaw, math.pi))
+    cost += 0.05 * tilt
+    if state.robot.gripper_width < OPEN_WIDTH:
+        cost += 0.03
+    return float(np.clip(1.0 - cost / APPROACH_SCALE, 0.0, 0.999))
+
+
+def holding(state: SceneState, name: str, grasp_point) -> bool:
+    """The robot touches ``name`` with the fingers partly closed around ``grasp_point``. A state
+    without a robot reading (a hand-made test state) counts the contact alone."""
+    r = state.robot
+    if not state.touching(name, "robot"):
+        return False
+    if r is None:
+        return True
+    near = float(np.linalg.norm(np.asarray(r.ee_position) - np.asarray(grasp_point))) < HOLD_RADIUS
+    return bool(near and 0.002 < r.gripper_width < OPEN_WIDTH + 0.006)
+
+
+def staged(held_now: bool, approach_score: float, task_score: float) -> float:
+    """Approach in [0, APPROACH_W); held: HOLD_W + the task's own stage in [0, 1) over the rest."""
+    if not held_now:
+        return float(APPROACH_W * np.clip(approach_score, 0.0, 0.999))
+    return float(np.clip(HOLD_W + (0.95 - HOLD_W) * np.clip(task_score, 0.0, 1.0), 0.0, 0.95))
+
+
+def stick_grasp(state: SceneState, goal: dict) -> tuple[np.ndarray, float]:
+    """(grasp point on the drum stick's handle, its axis yaw) as the scripted strike grasps it."""
+    s = state.objects[goal["stick"]]
+    g = point(s.position, s.quaternion, goal["grasp_offset"])
+    g[2] = max(float(g[2]) + 0.001, 0.012)
+    R = rot(s.quaternion)
+    return g, math.atan2(R[1, 0], R[0, 0])

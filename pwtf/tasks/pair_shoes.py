@@ -18,7 +18,7 @@ from pwtf.synth import objects_more as O
 from pwtf.synth import world as W
 from pwtf.tasks import register_task
 from pwtf.tasks.base import Layout, Task
-from pwtf.tasks.more_common import carry_yaws, home_yaw, poses, reach, rot, yaw_of
+from pwtf.tasks.more_common import carry_yaws, home_yaw, poses, rot, yaw_of
 from pwtf.tasks.state import SceneState
 
 YAW_TOL = math.radians(20.0)
@@ -78,19 +78,44 @@ class PairShoes(Task):
         return all(self.paired(state, pair) for pair in goal["pairs"])
 
     def progress(self, state: SceneState, goal: dict) -> float:
-        """Mean over pairs: 1 when paired, else closeness to side by side times heading agreement."""
+        """Dense and staged, pair by pair in the goal's order: each finished pair counts 1; for the
+        first unfinished one, of its two shoes the one whose spot beside its partner (turned
+        parallel, :data:`SPACING` to the correct side) is nearer is the mover: the open gripper
+        comes down onto it (a funnel distance over the whole table), holds it and carries it to
+        that spot, turned. Mean over pairs, below 1 until success.
+        See :func:`pwtf.tasks.more_common.staged`."""
+        from pwtf.tasks.more_common import approach, funnel_cost, holding, staged
+
         if self.success(state, goal):
             return 1.0
-        scores = []
-        for pair in goal["pairs"]:
-            if self.paired(state, pair):
-                scores.append(1.0)
-                continue
-            side, along, dyaw = _relative(state, pair["left"], pair["right"])
-            err = math.hypot(side - SPACING, along)
-            scores.append(max(0.0, 1.0 - err / 0.25) * (1.0 - abs(dyaw) / math.pi))
-        near = max(reach(state, state.objects[p["right"]].position) for p in goal["pairs"])
-        return float(np.clip(0.1 * near + 0.85 * np.mean(scores), 0.0, 0.95))
+        pairs = goal["pairs"]
+        done = [self.paired(state, pair) for pair in pairs]
+        k = done.index(False)
+        pair = pairs[k]
+        options = []
+        for keep, mover, sign in ((pair["left"], pair["right"], -1.0), (pair["right"], pair["left"], 1.0)):
+            kp, kq = state.objects[keep].position, state.objects[keep].quaternion
+            target = np.asarray(kp, float) + rot(kq) @ [0.0, sign * SPACING, 0.0]
+            m = state.objects[mover]
+            turn = abs(math.remainder(yaw_of(m.quaternion) - yaw_of(kq), 2 * math.pi))
+            options.append(
+                (
+                    float(np.hypot(*(np.asarray(m.position[:2]) - target[:2]))) + 0.1 * turn,
+                    mover,
+                    target,
+                    turn,
+                )
+            )
+        _, mover, target, turn = min(options)
+        m = state.objects[mover]
+        grasp = np.asarray(m.position, float) + [0.0, 0.0, 0.027]
+        if not holding(state, mover, grasp):
+            current = staged(False, approach(state, grasp, yaw_of(m.quaternion)), 0.0)
+        else:
+            cost = funnel_cost(m.position, target, 0.05, 0.02) + 0.1 * turn
+            current = staged(True, 0.0, 1.0 - cost / 0.8)
+        score = (sum(done) - done[k] + current) / len(pairs)
+        return float(np.clip(score, 0.0, 0.95 if sum(done) < len(pairs) - 1 else 0.975))
 
     def scripted_solution(self, world: World, state: SceneState | None = None) -> list:
         """Per pair, carry one shoe beside the other (the side that is free), turned parallel."""

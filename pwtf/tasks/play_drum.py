@@ -16,7 +16,7 @@ from pwtf.synth import objects_more as O
 from pwtf.synth import world as W
 from pwtf.tasks import register_task
 from pwtf.tasks.base import Layout, Task
-from pwtf.tasks.more_common import head_point, held, point, poses, reach, strike
+from pwtf.tasks.more_common import head_point, held, point, poses, strike
 from pwtf.tasks.state import SceneState
 
 ON_TOL = 0.005
@@ -59,16 +59,21 @@ class PlayDrum(Task):
         )
 
     def progress(self, state: SceneState, goal: dict) -> float:
-        """0.2 reach the stick, 0.2 hold it, 0.4 bring the head over the drum, 0.2 lower it there."""
+        """Dense and staged: the open gripper comes down onto the stick's handle (a funnel distance
+        over the whole table, fingers across the stick), holds it, brings the head above the drum
+        and down onto the membrane; 1.0 only on success. See :func:`pwtf.tasks.more_common.staged`."""
+        from pwtf.tasks.more_common import approach, funnel_cost, holding, staged, stick_grasp
+
         if self.success(state, goal):
             return 1.0
-        d, h = self.measure(state, goal)
-        s = state.objects[goal["stick"]].position
-        hold = float(held(state, goal["stick"]))
-        over = float(np.clip(1.0 - d / max(goal["start_distance_xy"], 1e-6), 0.0, 1.0))
-        low = hold * float(d < goal["membrane_radius"]) * float(np.clip(1.0 - h / 0.1, 0.0, 1.0))
-        score = 0.2 * max(reach(state, s), hold) + 0.2 * hold + 0.4 * hold * over + 0.2 * low
-        return float(np.clip(score, 0.0, 0.95))
+        grasp, axis = stick_grasp(state, goal)
+        if not holding(state, goal["stick"], grasp):
+            return staged(False, approach(state, grasp, axis), 0.0)
+        drum = state.objects[goal["target"]]
+        top = point(drum.position, drum.quaternion, [0, 0, goal["membrane_z"]])
+        target = top + [0.0, 0.0, goal["head_radius"] - 0.004]
+        cost = funnel_cost(head_point(state, goal), target, 0.08, 0.5 * goal["membrane_radius"])
+        return staged(True, 0.0, 1.0 - cost / (goal["start_distance_xy"] + 0.3))
 
     def scripted_solution(self, world: World, state: SceneState | None = None) -> list:
         goal = world.goal

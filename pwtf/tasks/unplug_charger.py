@@ -24,7 +24,7 @@ from pwtf.synth import objects_more as O
 from pwtf.synth import world as W
 from pwtf.tasks import register_task
 from pwtf.tasks.base import Layout, Task
-from pwtf.tasks.more_common import carry_yaws, point, poses, reach, rot, yaw_of
+from pwtf.tasks.more_common import carry_yaws, point, poses, rot, yaw_of
 from pwtf.tasks.state import SceneState
 
 OUT_HEIGHT = 0.01
@@ -64,14 +64,24 @@ class UnplugCharger(Task):
         return up > OUT_HEIGHT or side > OUT_SIDE
 
     def progress(self, state: SceneState, goal: dict) -> float:
-        """0.3 reach the charger, 0.7 pull it up out of the socket."""
+        """Dense and staged: the open gripper comes down onto the charger (a funnel distance over
+        the whole table, fingers across its narrow side), holds it and pulls it out; 1.0 only on
+        success. See :func:`pwtf.tasks.more_common.staged`."""
+        from pwtf.tasks.more_common import approach, holding, staged
+
         if self.success(state, goal):
             return 1.0
         up, side = self.measure(state, goal)
-        out = max((up + goal["socket_depth"]) / (goal["socket_depth"] + OUT_HEIGHT), side / OUT_SIDE)
-        plug = state.objects[goal["object"]].position
-        score = 0.3 * reach(state, plug, 0.3) + 0.7 * float(np.clip(out, 0.0, 1.0))
-        return float(np.clip(score, 0.0, 0.95))
+        out = float(
+            np.clip(
+                max((up + goal["socket_depth"]) / (goal["socket_depth"] + OUT_HEIGHT), side / OUT_SIDE), 0, 1
+            )
+        )
+        plug = state.objects[goal["object"]]
+        grasp = np.asarray(plug.position, float) + [0.0, 0.0, goal["grip_height"]]
+        if not holding(state, goal["object"], grasp):
+            return max(staged(False, approach(state, grasp, yaw_of(plug.quaternion)), 0.0), 0.25 * out)
+        return staged(True, 0.0, out)
 
     def scripted_solution(self, world: World, state: SceneState | None = None) -> list:
         """Grasp the charger across its narrow side and pull it straight up (ends holding it)."""

@@ -16,7 +16,7 @@ from pwtf.synth import objects_more as O
 from pwtf.synth import world as W
 from pwtf.tasks import register_task
 from pwtf.tasks.base import Layout, Task
-from pwtf.tasks.more_common import home_yaw, point, poses, reach, rot
+from pwtf.tasks.more_common import home_yaw, point, poses, rot
 from pwtf.tasks.state import SceneState
 
 TILT = math.radians(45.0)
@@ -62,18 +62,25 @@ class WaterPlant(Task):
         return d < goal["rim_radius"] and h > 0.0 and tilt > goal["tilt_threshold"]
 
     def progress(self, state: SceneState, goal: dict) -> float:
-        """0.15 reach the cup, 0.15 lift it, 0.4 carry it over the pot, 0.3 tilt it while there."""
+        """Dense and staged: the open gripper comes down onto the cup's rim (a funnel distance over
+        the whole table), holds it, carries the mouth above the pot's rim to over its axis, then
+        tilts it there; 1.0 only on success. See :func:`pwtf.tasks.more_common.staged`."""
+        from pwtf.tasks.more_common import approach, funnel_cost, holding, staged
+
         if self.success(state, goal):
             return 1.0
         d, h, tilt = self.measure(state, goal)
-        cup = state.objects[goal["object"]]
-        d0 = max(goal["start_distance_xy"], 1e-6)
-        carried = float(np.clip(1.0 - d / d0, 0.0, 1.0))
-        lifted = float(cup.position[2] > goal["start_height"] + 0.02)
+        cup, pot = state.objects[goal["object"]], state.objects[goal["target"]]
+        grasp = point(cup.position, cup.quaternion, [0, 0, goal["cup_height"] - 0.02])
+        if not holding(state, goal["object"], grasp):
+            return staged(False, approach(state, grasp), 0.0)
+        mouth = point(cup.position, cup.quaternion, [0, 0, goal["cup_height"]])
+        rim = point(pot.position, pot.quaternion, [0, 0, goal["rim_z"] + 0.04])
+        cost = funnel_cost(mouth, rim, 0.05, 0.5 * goal["rim_radius"])
+        carried = 1.0 - cost / (goal["start_distance_xy"] + 0.3)
         over = float(d < goal["rim_radius"] and h > 0.0)
         tilted = over * float(np.clip(tilt / goal["tilt_threshold"], 0.0, 1.0))
-        score = 0.15 * max(reach(state, cup.position), lifted) + 0.15 * lifted + 0.4 * carried + 0.3 * tilted
-        return float(np.clip(score, 0.0, 0.95))
+        return staged(True, 0.0, 0.7 * carried + 0.3 * tilted)
 
     def scripted_solution(self, world: World, state: SceneState | None = None) -> list:
         """Grasp the cup from above near its rim, carry it over the pot, tip it over (ends tipped)."""

@@ -13,7 +13,7 @@ from pwtf.io import StageError
 from pwtf.synth import world as W
 from pwtf.synth.scene import SceneConfig, generate_world
 from pwtf.tasks import get_task, known_tasks
-from pwtf.tasks.state import capture
+from pwtf.tasks.state import Contact, capture
 
 TASKS = ("cucumber_basket", "press_spacebar")
 SEEDS = range(5)
@@ -169,7 +169,13 @@ def test_progress_rises_towards_goal(worlds, client):
     p.resetBasePositionAndOrientation(
         lw.bodies["cucumber"], mid.tolist(), start.objects["cucumber"].quaternion, physicsClientId=client
     )
-    assert t.progress(capture(lw), g) > t.progress(start, g) + 0.2
+    # Carried half way (held: progress is staged, approach < hold < carry; no robot in this
+    # world, so the contact alone counts as holding).
+    carried = capture(lw)
+    carried.contacts.append(Contact("cucumber", "robot", 10.0, 0.0))
+    assert t.progress(carried, g) > t.progress(start, g) + 0.2
+    # Moved there but not held scores below holding it there.
+    assert t.progress(capture(lw), g) < t.progress(carried, g)
 
     p.resetSimulation(physicsClientId=client)
     t = get_task("press_spacebar")
