@@ -21,6 +21,7 @@ stages:
         - data/config/${item}/segment.yaml
         - data/config/${item}/twin.yaml
         - data/config/${item}/twin_gt.yaml
+        - data/config/${item}/twin_metrics.yaml
         - data/config/${item}/plan.yaml
         - data/config/${item}/score.yaml
 
@@ -85,6 +86,57 @@ stages:
       outs:
         - data/mesh/${item}
 
+  # segment and twin read no ground truth: only scene.json (instruction, robot mount), the
+  # reconstruction's outputs and the config (object names; clicks when the critic declines).
+  segment:
+    foreach: ${scenes}
+    do:
+      cmd: python stages/segment.py ${item}
+      deps:
+        - data/config/${item}/segment.yaml
+        - data/scenes/${item}/scene.json
+        - data/mesh/${item}/scene.ply
+        - data/poses/${item}/cameras.json
+        - stages/segment.py
+        - stages/_stage.py
+        - pwtf/segment
+        - pwtf/vlm
+      outs:
+        - data/segment/${item}
+
+  twin:
+    foreach: ${scenes}
+    do:
+      cmd: python stages/twin.py ${item}
+      deps:
+        - data/config/${item}/twin.yaml
+        - data/scenes/${item}/scene.json
+        - data/segment/${item}
+        - data/mesh/${item}/scene.ply
+        - data/splat/${item}/gaussians.ply
+        - data/poses/${item}/cameras.json
+        - stages/twin.py
+        - stages/_stage.py
+        - pwtf/twin
+        - pwtf/segment
+      outs:
+        - data/twin/${item}
+
+  # The only consumer of ground truth on this branch: the twin's objects against the true ones.
+  twin_metrics:
+    foreach: ${scenes}
+    do:
+      cmd: python stages/twin_metrics.py ${item}
+      deps:
+        - data/config/${item}/twin_metrics.yaml
+        - data/twin/${item}
+        - data/scenes/${item}
+        - stages/twin_metrics.py
+        - stages/_stage.py
+        - pwtf/twin
+      outs:
+        - data/twin_metrics/${item}
+
   twin_gt:
     foreach: ${scenes}
     do:
@@ -104,9 +156,11 @@ stages:
       cmd: python stages/plan.py ${item}
       deps:
         - data/config/${item}/plan.yaml
-        - data/twin_gt/${item}
+        # pipeline.yaml's twin: twin (reconstructed, the default) or twin_gt (the upper bound)
+        - data/${twin}/${item}
         # the oracle reads only the task's goal specification from it, never object states
         - data/scenes/${item}/gt/world.json
+        - data/scenes/${item}/scene.json  # which scene kind, where its goal is
         - stages/plan.py
         - stages/_stage.py
         - pwtf/plan
@@ -123,7 +177,7 @@ stages:
       deps:
         - data/config/${item}/score.yaml
         - data/episodes/${item}
-        - data/twin_gt/${item}
+        - data/${twin}/${item}
         - data/scenes/${item}
         - stages/score.py
         - stages/_stage.py

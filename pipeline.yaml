@@ -5,3 +5,6 @@ profile: default
 scenes:
   - cucumber_basket_s0
 overrides: []
+# The twin plan and score use (and depend on): twin (reconstructed from the scan) or twin_gt
+# (exported from a synthetic scene's ground truth: the reconstruction upper bound).
+twin: twin

@@ -5,6 +5,8 @@ defaults:
   - pwtf_schema
   - scene: cucumber_basket_s0
   - profile: default
+  # a synthetic scene's named objects and clicks (conf/objects/<scene>.yaml; a capture sets them itself)
+  - optional objects: ${scene}
   - _self_
 
 # Stages that render at scan resolution read it from one place.
@@ -23,6 +25,17 @@ hydra:
 # The critic's response cache lives outside DVC's outputs, shareable between runs and machines.
 plan:
   critic:
+    cache_dir: ${oc.env:PWTF_CRITIC_CACHE,.critic_cache}
+
+# The synthetic table spans x -0.3..0.9 (centre 0.3, 1.2 m long): the task objects stand up to
+# x ~0.8, beyond pwtf.mesh's default box (x_max 0.65), which cut them out of the scene mesh.
+mesh:
+  x_max: 0.95
+
+# The critic that names objects in the segment stage (oracle: declines, the clicks decide).
+segment:
+  critic:
+    backend: oracle
     cache_dir: ${oc.env:PWTF_CRITIC_CACHE,.critic_cache}
 
 # Scoring judges the episode of the same method, planned in the same twin.

@@ -116,10 +116,25 @@ def _gt_twin_default():
     return GtTwinConfig()
 
 
+def _segment_default():
+    from pwtf.segment.config import SegmentConfig
+
+    return SegmentConfig()
+
+
+def _reconstruct_default():
+    from pwtf.twin.reconstruct import TwinBuildConfig
+
+    return TwinBuildConfig()
+
+
 @dataclass
 class TwinStageConfig:
     gt: Any = field(default_factory=_gt_twin_default)
     """pwtf.twin.export_gt.GtTwinConfig: the twin exported from ground truth (upper bound)."""
+    build: Any = field(default_factory=_reconstruct_default)
+    """pwtf.twin.reconstruct.TwinBuildConfig: the reconstructed twin (solids, hulls, physics
+    guesses, Gaussian anchoring) built from the segment stage's output."""
 
 
 def _mpc_default():
@@ -138,9 +153,9 @@ def _critic_default():
 class PlanStageConfig:
     method: str = "full"
     """Name of the method (a folder under data/episodes/<scene>/): full, wo_views, wo_subtasks, ..."""
-    twin: str = "ground_truth"
-    """Which twin to plan in: 'ground_truth' (data/twin_gt, the reconstruction upper bound) or
-    'reconstruction' (data/twin)."""
+    twin: str = "reconstruction"
+    """Which twin to plan in: 'reconstruction' (data/twin, built from the scan) or 'ground_truth'
+    (data/twin_gt, the reconstruction upper bound)."""
     critic: Any = field(default_factory=_critic_default)
     """pwtf.vlm.CriticConfig: oracle, random or openai (+ response cache)."""
     mpc: Any = field(default_factory=_mpc_default)
@@ -161,7 +176,8 @@ class PwtfConfig:
     """pwtf.splat.stage.SplatStageConfig: the 2DGS fit and its evaluation."""
     mesh: Any = field(default_factory=_mesh_default)
     """pwtf.mesh.tsdf.MeshConfig: TSDF fusion of rendered median depth, workspace crop."""
-    segment: dict[str, Any] = field(default_factory=dict)
+    segment: Any = field(default_factory=_segment_default)
+    """pwtf.segment.config.SegmentConfig: names, proposals, voting, naming critic / clicks."""
     twin: TwinStageConfig = field(default_factory=TwinStageConfig)
     plan: PlanStageConfig = field(default_factory=PlanStageConfig)
     score: dict[str, Any] = field(default_factory=dict)
@@ -174,8 +190,9 @@ STAGE_KEYS: dict[str, tuple[str, ...]] = {
     "poses": ("scene.name", "poses"),
     "splat": ("scene.name", "splat"),
     "mesh": ("scene.name", "mesh"),
-    "segment": ("scene.name", "scene.task", "scene.instruction", "segment"),
-    "twin": ("scene.name", "scene.capture", "twin"),
+    "segment": ("scene.name", "segment"),
+    "twin": ("scene.name", "segment", "twin.build"),
+    "twin_metrics": ("scene.name",),
     "twin_gt": ("scene.name", "twin.gt"),
     "plan": ("scene.name", "scene.task", "scene.instruction", "plan"),
     "score": ("scene.name", "score"),
@@ -213,6 +230,10 @@ def _register() -> None:
 # ----------------------------------------------------------------------------- composition
 
 
+PIPELINE_TWINS = {"twin": "reconstruction", "twin_gt": "ground_truth"}
+"""pipeline.yaml's ``twin`` (the folder dvc.yaml makes plan and score depend on) -> plan.twin."""
+
+
 def read_pipeline(path: Path = PIPELINE_FILE) -> dict:
     """pipeline.yaml: which scenes and which profile a plain ``dvc repro`` runs."""
     if not path.is_file():
@@ -222,6 +243,10 @@ def read_pipeline(path: Path = PIPELINE_FILE) -> dict:
         if key not in data:
             raise StageError("config", f"pipeline.yaml has no '{key}'", path)
     data.setdefault("overrides", [])
+    data.setdefault("twin", "twin")
+    if data["twin"] not in PIPELINE_TWINS:
+        raise StageError("config", f"pipeline.yaml: twin must be one of {sorted(PIPELINE_TWINS)}, got {data['twin']!r}",
+                         path, "twin: twin (reconstructed) or twin: twin_gt (ground truth, the upper bound)")
     return data
 
 
@@ -285,7 +310,9 @@ def stage_params(cfg: DictConfig, stage: str) -> dict:
 def write_stage_configs(scene: str, out_dir: Path, pipeline: dict | None = None) -> list[Path]:
     """The config stage: compose once, write one resolved YAML per stage (atomically)."""
     pipeline = pipeline or read_pipeline()
-    cfg = compose(scene, pipeline["profile"], pipeline["overrides"])
+    # pipeline.yaml's twin decides plan.twin, so the twin DVC tracks is the twin plan reads.
+    twin = PIPELINE_TWINS[pipeline.get("twin", "twin")]
+    cfg = compose(scene, pipeline["profile"], [*pipeline["overrides"], f"plan.twin={twin}"])
     paths = []
     for stage in STAGE_KEYS:
         text = OmegaConf.to_yaml(OmegaConf.create(stage_params(cfg, stage)), sort_keys=True)

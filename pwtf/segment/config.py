@@ -13,13 +13,19 @@ class SegmentConfig:
     movable: list[str] = field(default_factory=list)
     """Names of the objects the robot moves. Empty: ask the critic (``list_movable_objects``)."""
     targets: list[str] = field(default_factory=list)
-    """Names of the objects they go to (a basket). Used only together with ``movable``."""
+    """Names of the objects the task refers to (a basket, a drum, a keyboard). ``movable`` and
+    ``targets`` both empty: ask the critic."""
     points: dict[str, list[float]] = field(default_factory=dict)
     """name -> a 3-D point (table frame) on or near the object: names the candidate nearest to it
     instead of asking the critic. Tests fill it from the ground truth (an oracle, labelled so)."""
     pixels: dict[str, list[float]] = field(default_factory=dict)
     """name -> [keyframe index, u, v]: a click in a keyframe of cameras.json; the ray through it
     hits the mesh at the point used as in ``points``."""
+    critic: dict = field(default_factory=lambda: {"backend": "oracle"})
+    """pwtf.vlm.CriticConfig keys of the critic that names objects (``list_movable_objects`` when no
+    names are configured, ``pick_candidate`` over numbered crops). ``oracle`` (the default) has no
+    eyes: it declines every pick, so names fall back to ``points`` / ``pixels``; ``openai`` asks a
+    VLM (cached in ``cache_dir`` like every critic call)."""
     allow_no_objects: bool = True
     """When nothing is named (the paper's "press spacebar": only the robot moves) the whole mesh
     stays background; False makes that an error."""
@@ -108,5 +114,3 @@ class SegmentConfig:
             raise ValueError(f"segment.vote_fraction must be in (0, 1], got {self.vote_fraction}")
         if self.min_height <= 0:
             raise ValueError("segment.min_height must be positive")
-        if self.targets and not self.movable:
-            raise ValueError("segment.targets needs segment.movable (or leave both empty for the critic)")

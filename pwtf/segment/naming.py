@@ -3,8 +3,10 @@
 * Names come from ``SegmentConfig.movable``/``targets`` or, when those are empty, from the
   critic's ``list_movable_objects(instruction, front view)``.
 * Each name is matched by the critic's ``pick_candidate(name, crops)`` over numbered crops of the
-  candidates, or — when the config gives a point (or a keyframe click) for it — by the candidate
-  nearest that point.
+  candidates when it answers; when it declines (the ``oracle`` and ``random`` stand-ins without a
+  configured answer, or a VLM that sees none of them), by the candidate nearest the point the
+  config gives for it: ``segment.points`` (a 3-D point in the table frame) or ``segment.pixels``
+  (a user's click in a keyframe). ``how`` in objects.json says which way each name was resolved.
 * :func:`oracle_points` reads object positions from a synthetic world's ground truth. It is an
   **oracle** namer for tests and benchmarks (it stands in for a VLM pointing at the object) and is
   labelled as such wherever it is used; the stage itself never calls it.
@@ -35,7 +37,7 @@ def object_names(
     instruction: str, critic, front: np.ndarray, cfg: SegmentConfig
 ) -> tuple[list[str], list[str]]:
     """(movable, targets) from the config, else from the critic."""
-    if cfg.movable:
+    if cfg.movable or cfg.targets:
         movable = list(dict.fromkeys(cfg.movable))
         return movable, list(dict.fromkeys(t for t in cfg.targets if t not in movable))
     if critic is None:
@@ -120,7 +122,21 @@ def assign_names(
     out: dict[str, dict] = {}
     crops = None
     for name, role in names:
-        if name in points:
+        idx, how, declined = None, None, ""
+        if critic is not None and candidates:
+            if crops is None:
+                crops = [crop(renders[c.best_view], c.faces, cfg.crop_size) for c in candidates]
+            ans = critic.pick_candidate(name, crops)
+            if ans.index is not None and 0 <= ans.index < len(candidates):
+                idx = int(ans.index)
+                how = {
+                    "how": "critic",
+                    "critic": getattr(critic, "critic_name", ""),
+                    "reasoning": ans.reasoning,
+                }
+            else:
+                declined = ans.reasoning or "no pick"
+        if idx is None and name in points:
             idx, dist = nearest_candidate(points[name], candidates, vertices)
             if idx < 0 or dist > cfg.point_max_distance:
                 raise StageError(
@@ -132,14 +148,9 @@ def assign_names(
                     "check the point / click, or lower segment.min_height for flat objects",
                 )
             how = {"how": "point", "distance_m": dist}
-        else:
-            if critic is None:
-                raise StageError(
-                    STAGE,
-                    f"object '{name}': no point for it and no critic to pick its crop",
-                    path,
-                    f"set segment.points['{name}'] or configure a critic",
-                )
+            if critic is not None:
+                how["critic_declined"] = declined or "no candidates to show"
+        if idx is None:
             if not candidates:
                 raise StageError(
                     STAGE,
@@ -147,19 +158,20 @@ def assign_names(
                     path,
                     "check the scene mesh (mesh stage) and segment.min_height",
                 )
-            if crops is None:
-                crops = [crop(renders[c.best_view], c.faces, cfg.crop_size) for c in candidates]
-            ans = critic.pick_candidate(name, crops)
-            if ans.index is None or not 0 <= ans.index < len(candidates):
+            if critic is None:
                 raise StageError(
                     STAGE,
-                    f"object '{name}' was not found: the critic picked none of the "
-                    f"{len(candidates)} candidate crops ({ans.reasoning[:200]})",
+                    f"object '{name}': no point for it and no critic to pick its crop",
                     path,
-                    f"set segment.points['{name}'] to point at it, or check the scene mesh",
+                    f"set segment.points['{name}'] or configure a critic",
                 )
-            idx = int(ans.index)
-            how = {"how": "critic", "critic": getattr(critic, "critic_name", ""), "reasoning": ans.reasoning}
+            raise StageError(
+                STAGE,
+                f"object '{name}' was not found: the critic picked none of the "
+                f"{len(candidates)} candidate crops ({declined[:200]})",
+                path,
+                f"set segment.points['{name}'] to point at it, or check the scene mesh",
+            )
         cand = candidates[idx]
         if cand.name:
             raise StageError(
@@ -193,3 +205,20 @@ def oracle_points(world_json) -> dict[str, list[float]]:
         R = np.array(p.getMatrixFromQuaternion(o.pose.quaternion)).reshape(3, 3)
         out[o.name] = (np.asarray(o.pose.position) + R @ centre).tolist()
     return out
+
+
+def naming_critic(critic_cfg: dict | None):
+    """The critic that names objects, from ``SegmentConfig.critic`` (None or empty: none).
+
+    The ``oracle`` stand-in is built with a constant score: it answers no naming question (it has
+    no eyes), so the configured points / clicks decide."""
+    if not critic_cfg:
+        return None
+    from pwtf.vlm import make_critic
+
+    try:
+        return make_critic(dict(critic_cfg), score_fn=lambda _outcome: 0.0)
+    except (TypeError, ValueError) as exc:
+        raise StageError(
+            STAGE, f"bad segment.critic: {exc}", None, "check segment.critic against CriticConfig"
+        ) from exc

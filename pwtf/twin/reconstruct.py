@@ -55,11 +55,9 @@ STAGE = "twin"
 
 
 @dataclass
-class ReconstructConfig:
-    """How the twin is built from the segmented scene mesh. Lengths in metres."""
+class TwinBuildConfig:
+    """How the twin is built from the segmented scene mesh (conf key ``twin.build``). Metres."""
 
-    segment: SegmentConfig = field(default_factory=SegmentConfig)
-    """Segmentation (names, proposals, voting); see :class:`pwtf.segment.SegmentConfig`."""
     voxel_m: float = 0.002
     """Voxel edge of the object solids (closed meshes, volumes)."""
     smooth_iterations: int = 5
@@ -98,6 +96,9 @@ class ReconstructConfig:
     robot takes precedence)."""
     robot_yaw_deg: float = 90.0
     """Franka base yaw for the same case."""
+    static: list[str] = field(default_factory=list)
+    """Named objects that stay put (a drum, a power strip, a keyboard on the desk): static bodies
+    in the twin (mass 0). The rest are movable rigid bodies."""
     views: GtTwinConfig = field(default_factory=GtTwinConfig)
     """Standard views (front/left/right/top) placement, shared with the ground-truth twin."""
 
@@ -106,6 +107,14 @@ class ReconstructConfig:
             raise ValueError("twin voxel_m and density must be positive")
         if self.decomposition not in ("auto", "coacd", "vhacd", "hull"):
             raise ValueError(f"unknown decomposition {self.decomposition!r} (auto, coacd, vhacd, hull)")
+
+
+@dataclass
+class ReconstructConfig(TwinBuildConfig):
+    """:class:`TwinBuildConfig` plus the segmentation it builds on."""
+
+    segment: SegmentConfig = field(default_factory=SegmentConfig)
+    """Segmentation (names, proposals, voting); see :class:`pwtf.segment.SegmentConfig`."""
 
 
 # ----------------------------------------------------------------------------- solids
@@ -513,6 +522,7 @@ def build_twin(
             object_meshes.append(b.surface)
             stats["objects"][c.name] = {
                 "flat": True,
+                "com": b.com.tolist(),
                 "area_m2": float(surface.area),
                 "time_s": time.perf_counter() - t0,
             }
@@ -553,6 +563,7 @@ def build_twin(
         built.append(BuiltObject(c.name, c.role, solid, com, mass, hulls, method, pose, solid.mesh))
         object_meshes.append(solid.mesh)
         stats["objects"][c.name] = {
+            "com": com.tolist(),
             "volume_m3": solid.volume,
             "mass_kg": mass,
             "hulls": hulls,
@@ -614,8 +625,8 @@ def build_twin(
             role=b.role,
             urdf=f"objects/{slug(b.name)}/{slug(b.name)}.urdf",
             pose=b.pose,
-            movable=not b.flat,
-            mass=b.mass,
+            movable=not b.flat and b.name not in cfg.static,
+            mass=b.mass if b.name not in cfg.static else 0.0,
             lateral_friction=cfg.friction,
             gaussians=gaussian_paths.get(b.name, ""),
         )
@@ -662,6 +673,7 @@ def main(
     scene: str = "",
     ground_truth_world=None,
     segmentation=None,
+    pictures=None,
 ) -> Path:
     """Segment the scene mesh, build the twin and write ``out_dir`` atomically; return twin.json.
 
@@ -671,6 +683,8 @@ def main(
     ``ground_truth_world``: a synthetic world.json, read **only** for metrics.json.
     ``segmentation``: the segment stage's objects.json; None segments the mesh here (with
     ``cfg.segment``, ``instruction`` and ``critic``).
+    ``pictures``: ``f(folder, twin_json, gaussians, cameras)`` called on the finished twin before
+    it is renamed into place (extra pictures; a failure leaves no partial twin).
     """
     cfg = cfg or ReconstructConfig()
     try:
@@ -703,6 +717,8 @@ def main(
         elif segmentation is not None and (Path(segmentation).parent / "segmentation.png").is_file():
             shutil.copyfile(Path(segmentation).parent / "segmentation.png", tmp / "segmentation.png")
         schemas.save(tmp / "twin.json", twin, stage=STAGE)
+        if pictures is not None:
+            pictures(tmp, tmp / "twin.json", gaussians, cams)
         metrics = {
             "objects": len(built),
             "candidates": len(seg.candidates),

@@ -45,7 +45,7 @@ def project(tmp_path_factory):
             shutil.copytree(src, root / item, ignore=shutil.ignore_patterns("__pycache__"))
         else:
             shutil.copy2(src, root / item)
-    pipeline = {"profile": "ci", "scenes": SCENES,
+    pipeline = {"profile": "ci", "scenes": SCENES, "twin": "twin_gt",  # plan in the ground-truth twin
                 # smaller than ci to keep this test quick; the chain is what is under test
                 "overrides": ["scan.frames=12", "scan.arc_deg=100", "poses.keyframes.num=12"]}
     (root / "pipeline.yaml").write_text(yaml.safe_dump(pipeline))

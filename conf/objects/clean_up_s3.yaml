@@ -1,0 +1,19 @@
+# @package _global_
+# What the user says about clean_up_s3's objects (pwtf/segment/scene_objects.py): the task's
+# objects by name, which stay put, and one click on each (a table-frame point, metres) that
+# names the nearest segmented candidate when the naming critic declines. Written from the
+# synthetic layout by `python -m pwtf.segment.scene_objects` (a stand-in for a user's clicks).
+segment:
+  movable:
+  - sponge
+  targets:
+  - spill
+  points:
+    sponge:
+    - 0.4353
+    - -0.1096
+    - 0.0153
+    spill:
+    - 0.5618
+    - -0.0026
+    - 0.0003

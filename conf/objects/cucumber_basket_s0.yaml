@@ -1,0 +1,19 @@
+# @package _global_
+# What the user says about cucumber_basket_s0's objects (pwtf/segment/scene_objects.py): the task's
+# objects by name, which stay put, and one click on each (a table-frame point, metres) that
+# names the nearest segmented candidate when the naming critic declines. Written from the
+# synthetic layout by `python -m pwtf.segment.scene_objects` (a stand-in for a user's clicks).
+segment:
+  movable:
+  - cucumber
+  targets:
+  - basket
+  points:
+    cucumber:
+    - 0.7487
+    - -0.1208
+    - 0.0172
+    basket:
+    - 0.5766
+    - 0.0921
+    - 0.0275

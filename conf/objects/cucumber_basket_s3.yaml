@@ -1,0 +1,19 @@
+# @package _global_
+# What the user says about cucumber_basket_s3's objects (pwtf/segment/scene_objects.py): the task's
+# objects by name, which stay put, and one click on each (a table-frame point, metres) that
+# names the nearest segmented candidate when the naming critic declines. Written from the
+# synthetic layout by `python -m pwtf.segment.scene_objects` (a stand-in for a user's clicks).
+segment:
+  movable:
+  - cucumber
+  targets:
+  - basket
+  points:
+    cucumber:
+    - 0.736
+    - 0.1672
+    - 0.0204
+    basket:
+    - 0.5867
+    - -0.0188
+    - 0.0284

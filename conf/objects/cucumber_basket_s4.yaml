@@ -1,0 +1,19 @@
+# @package _global_
+# What the user says about cucumber_basket_s4's objects (pwtf/segment/scene_objects.py): the task's
+# objects by name, which stay put, and one click on each (a table-frame point, metres) that
+# names the nearest segmented candidate when the naming critic declines. Written from the
+# synthetic layout by `python -m pwtf.segment.scene_objects` (a stand-in for a user's clicks).
+segment:
+  movable:
+  - cucumber
+  targets:
+  - basket
+  points:
+    cucumber:
+    - 0.4374
+    - -0.1239
+    - 0.0165
+    basket:
+    - 0.6216
+    - 0.0439
+    - 0.0334

@@ -1,0 +1,23 @@
+# @package _global_
+# What the user says about lowest_tune_s0's objects (pwtf/segment/scene_objects.py): the task's
+# objects by name, which stay put, and one click on each (a table-frame point, metres) that
+# names the nearest segmented candidate when the naming critic declines. Written from the
+# synthetic layout by `python -m pwtf.segment.scene_objects` (a stand-in for a user's clicks).
+segment:
+  movable:
+  - drum_stick
+  targets:
+  - xylophone
+  points:
+    drum_stick:
+    - 0.4751
+    - 0.1353
+    - 0.0156
+    xylophone:
+    - 0.7227
+    - -0.0257
+    - 0.015
+twin:
+  build:
+    static:
+    - xylophone

@@ -1,0 +1,29 @@
+# @package _global_
+# What the user says about pair_shoes_s0's objects (pwtf/segment/scene_objects.py): the task's
+# objects by name, which stay put, and one click on each (a table-frame point, metres) that
+# names the nearest segmented candidate when the naming critic declines. Written from the
+# synthetic layout by `python -m pwtf.segment.scene_objects` (a stand-in for a user's clicks).
+segment:
+  movable:
+  - shoe_0_left
+  - shoe_0_right
+  - shoe_1_left
+  - shoe_1_right
+  targets: []
+  points:
+    shoe_0_left:
+    - 0.4459
+    - -0.1923
+    - 0.0235
+    shoe_0_right:
+    - 0.4532
+    - 0.0601
+    - 0.0235
+    shoe_1_left:
+    - 0.7399
+    - 0.1371
+    - 0.0235
+    shoe_1_right:
+    - 0.7777
+    - -0.1025
+    - 0.0235

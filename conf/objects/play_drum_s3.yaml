@@ -1,0 +1,23 @@
+# @package _global_
+# What the user says about play_drum_s3's objects (pwtf/segment/scene_objects.py): the task's
+# objects by name, which stay put, and one click on each (a table-frame point, metres) that
+# names the nearest segmented candidate when the naming critic declines. Written from the
+# synthetic layout by `python -m pwtf.segment.scene_objects` (a stand-in for a user's clicks).
+segment:
+  movable:
+  - drum_stick
+  targets:
+  - drum
+  points:
+    drum_stick:
+    - 0.697
+    - 0.0872
+    - 0.0162
+    drum:
+    - 0.4608
+    - 0.1618
+    - 0.0445
+twin:
+  build:
+    static:
+    - drum

@@ -1,0 +1,19 @@
+# @package _global_
+# What the user says about water_plant_s4's objects (pwtf/segment/scene_objects.py): the task's
+# objects by name, which stay put, and one click on each (a table-frame point, metres) that
+# names the nearest segmented candidate when the naming critic declines. Written from the
+# synthetic layout by `python -m pwtf.segment.scene_objects` (a stand-in for a user's clicks).
+segment:
+  movable:
+  - cup
+  targets:
+  - plant_pot
+  points:
+    cup:
+    - 0.6348
+    - 0.0149
+    - 0.0447
+    plant_pot:
+    - 0.7174
+    - -0.1253
+    - 0.0455

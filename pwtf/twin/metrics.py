@@ -1,0 +1,177 @@
+"""A written twin against a synthetic scene's ground truth (the `twin_metrics` stage; the only
+reader of ground truth about the twin's objects).
+
+Per object: F-score at 5 mm of its closed mesh (and of its segmented, open surface) against the
+true surface, volumetric IoU against the watertight true object (objects larger than 4 cm),
+centroid error (mm), volume error (%), and the settling displacement (mm) when the twin is loaded
+with the Franka (the twin's own property, reported here beside the rest).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from pwtf import schemas
+from pwtf.io import StageError, read_json
+from pwtf.segment.metrics import true_surface
+from pwtf.segment.naming import slug
+
+STAGE = "twin_metrics"
+TARGETS = {"fscore_5mm": 0.8, "volume_iou": 0.7, "centroid_error_mm": 5.0, "settle_mm": 2.0}
+"""The issue's targets on the default synthetic scenes (>= for scores, <= for errors)."""
+
+
+def _occupancy(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
+    import open3d as o3d
+    import open3d.core as o3c
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3c.Tensor(np.asarray(mesh.vertices, np.float32)), o3c.Tensor(np.asarray(mesh.faces, np.uint32))
+    )
+    return scene.compute_occupancy(o3c.Tensor(points.astype(np.float32))).numpy() > 0.5
+
+
+def object_meshes(twin_json) -> dict[str, dict]:
+    """name -> {closed: closed mesh in the table frame (None for flat objects), surface: the
+    segmented surface, com, volume_m3, flat} from a written twin folder."""
+    twin_json = Path(twin_json)
+    twin = schemas.load(twin_json, schemas.Twin, stage=STAGE)
+    stats = read_json(twin_json.parent / "metrics.json", STAGE).get("objects", {})
+    out = {}
+    for o in twin.objects:
+        d = twin_json.parent / "objects" / slug(o.name)
+        st = stats.get(o.name, {})
+        if "com" not in st:
+            raise StageError(
+                STAGE,
+                f"object '{o.name}' has no 'com' in the twin's metrics.json",
+                twin_json.parent / "metrics.json",
+                "re-run the twin stage",
+            )
+        com = np.asarray(st["com"], float)
+        surface = trimesh.load(d / "surface.ply", force="mesh", process=False)
+        closed = None
+        if not st.get("flat"):
+            closed = trimesh.load(d / "visual.obj", force="mesh", process=False)
+            closed.apply_translation(com)
+        out[o.name] = {
+            "closed": closed,
+            "surface": surface,
+            "com": com,
+            "volume_m3": st.get("volume_m3"),
+            "flat": bool(st.get("flat")),
+        }
+    return out
+
+
+def twin_object_metrics(twin_json, world_json, voxel: float = 0.002, count: int = 20_000) -> dict:
+    from pwtf.mesh.metrics import surface_metrics
+
+    out = {}
+    for name, ob in object_meshes(twin_json).items():
+        gt = true_surface(world_json, name)
+        if gt is None:
+            out[name] = {"note": "no ground-truth object of this name"}
+            continue
+        lo, hi = gt.bounds[0] - 0.03, gt.bounds[1] + 0.03
+        seg_m = surface_metrics(ob["surface"], gt, (lo, hi), count=count)
+        m = {
+            "fscore_5mm_segmented_surface": seg_m["fscore"],
+            "precision_segmented_surface": seg_m["precision"],
+            "recall_segmented_surface": seg_m["recall"],
+        }
+        if ob["flat"]:
+            w = gt.area_faces[:, None]
+            true_c = (gt.triangles_center * w).sum(0) / w.sum()
+            m.update(flat=True, centroid_error_mm=float(np.linalg.norm((ob["com"] - true_c)[:2]) * 1000))
+            out[name] = m
+            continue
+        closed = ob["closed"]
+        cm = surface_metrics(closed, gt, (lo, hi), count=count)
+        glo = np.minimum(gt.bounds[0], closed.bounds[0]) - voxel
+        ghi = np.maximum(gt.bounds[1], closed.bounds[1]) + voxel
+        axes = [np.arange(glo[i], ghi[i], voxel) + voxel / 2 for i in range(3)]
+        pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+        occ_gt = _occupancy(gt, pts)
+        occ_pred = _occupancy(closed, pts)
+        true_vol = float(gt.volume) if gt.is_watertight else float(occ_gt.sum()) * voxel**3
+        true_c = gt.center_mass if gt.is_watertight else pts[occ_gt].mean(0)
+        vol = float(ob["volume_m3"]) if ob["volume_m3"] else float(occ_pred.sum()) * voxel**3
+        m.update(
+            fscore_5mm=cm["fscore"],
+            precision=cm["precision"],
+            recall=cm["recall"],
+            chamfer_mm=cm["chamfer_mm"],
+            centroid_error_mm=float(np.linalg.norm(ob["com"] - true_c) * 1000),
+            volume_m3=vol,
+            true_volume_m3=true_vol,
+            volume_error_pct=float(100 * (vol - true_vol) / true_vol),
+            extent_m=float(np.ptp(gt.vertices, axis=0).max()),
+        )
+        if m["extent_m"] > 0.04:
+            inter, union = int((occ_gt & occ_pred).sum()), int((occ_gt | occ_pred).sum())
+            m["volume_iou"] = inter / max(union, 1)
+        out[name] = m
+    return out
+
+
+def settle_displacements(twin_json) -> dict:
+    """Load the twin with the Franka and settle it: displacement per object (mm) from its pose in
+    twin.json (the pose before the drop)."""
+    from pwtf.twin.load import load
+
+    tw = load(twin_json)
+    try:
+        return dict(tw.settle_stats)
+    finally:
+        tw.close()
+
+
+def against_targets(objects: dict, settle: dict, roles: dict[str, str]) -> dict:
+    """Per target key: worst value over the movable objects and whether it meets the target."""
+    movable = [n for n, r in roles.items() if r == "movable" and n in objects and not objects[n].get("flat")]
+    out = {}
+    for key, target in TARGETS.items():
+        if key == "settle_mm":
+            vals = [settle.get("displacement_mm", {}).get(n) for n in movable]
+        else:
+            vals = [objects[n].get(key) for n in movable]
+        vals = [v for v in vals if v is not None]
+        if not vals:
+            continue
+        worst = min(vals) if key in ("fscore_5mm", "volume_iou") else max(vals)
+        ok = worst >= target if key in ("fscore_5mm", "volume_iou") else worst <= target
+        out[key] = {"worst_movable": worst, "target": target, "met": bool(ok)}
+    return out
+
+
+def main(twin_json, world_json, out_dir) -> dict:
+    """metrics.json of one twin: per object, settling and the targets."""
+    from pwtf.io import atomic_path, write_json
+
+    t0 = time.perf_counter()
+    twin_json = Path(twin_json)
+    twin = schemas.load(twin_json, schemas.Twin, stage=STAGE)
+    objects = twin_object_metrics(twin_json, world_json)
+    settle = settle_displacements(twin_json)
+    for name, m in objects.items():
+        if name in settle.get("displacement_mm", {}):
+            m["settle_mm"] = settle["displacement_mm"][name]
+    roles = {o.name: o.role for o in twin.objects}
+    metrics = {
+        "scene": twin.scene,
+        "source": twin.source,
+        "objects": objects,
+        "settle": settle,
+        "targets": against_targets(objects, settle, roles),
+        "time_s": time.perf_counter() - t0,
+    }
+    with atomic_path(Path(out_dir), STAGE) as tmp:
+        tmp.mkdir(parents=True)
+        write_json(tmp / "metrics.json", metrics, STAGE)
+    return metrics
