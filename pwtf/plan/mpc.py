@@ -164,13 +164,25 @@ def state_from_outcome(d: Mapping[str, Any]) -> SceneState:
     )
 
 
+ORACLE_TRUNCATION_PENALTY = 0.05
+"""Subtracted from a truncated rollout's progress by the oracle: the motion stopped early (an arm
+link hit the scene, the hand pressed the table, a joint neared its limit), so executing it is
+worth less than an outcome as good that completes (the paper's code, too, scores truncated
+rollouts last)."""
+
+
 def oracle_score_fn(task, goal: dict, names: Mapping[str, str] | None = None) -> Callable[[Any], float]:
-    """outcome (dict or :class:`RolloutResult`) -> the task's progress on the simulated state."""
+    """outcome (dict or :class:`RolloutResult`) -> the task's progress on the simulated state,
+    less :data:`ORACLE_TRUNCATION_PENALTY` when the rollout was truncated."""
     names = dict(names or {})
 
     def score(outcome) -> float:
-        state = outcome.state if isinstance(outcome, RolloutResult) else state_from_outcome(outcome)
-        return float(task.progress(rename_state(state, names), goal))
+        if isinstance(outcome, RolloutResult):
+            state, truncated = outcome.state, outcome.truncated
+        else:
+            state, truncated = state_from_outcome(outcome), bool(outcome.get("truncated"))
+        value = float(task.progress(rename_state(state, names), goal))
+        return value - ORACLE_TRUNCATION_PENALTY * float(truncated)
 
     score.__qualname__ = f"progress[{task.name}]"
     return score

@@ -117,7 +117,7 @@ def _finger_target(action) -> float:
     return 0.0 if action[6] >= 0.5 else FINGER_OPEN
 
 
-def _check(tw, cfg: ActionConfig, static: set[int], lo_ok=None, hi_ok=None) -> str:
+def _check(tw, cfg: ActionConfig, static: set[int], lo_ok=None, hi_ok=None, q_start=None) -> str:
     """'' or why the rollout stops: an arm link touching something, the hand pressing static
     scenery, a joint within ``joint_margin`` of a limit (``lo_ok``/``hi_ok``: the limits moved in
     by the margin, precomputed by the caller). Names are looked up only when something is found."""
@@ -137,7 +137,14 @@ def _check(tw, cfg: ActionConfig, static: set[int], lo_ok=None, hi_ok=None) -> s
         lo_ok = (robot.lower + cfg.joint_margin).tolist()
         hi_ok = (robot.upper - cfg.joint_margin).tolist()
     for j, s in enumerate(p.getJointStates(body, ARM, physicsClientId=cid)):
-        if not lo_ok[j] <= s[0] <= hi_ok[j]:
+        q = s[0]
+        if not lo_ok[j] <= q <= hi_ok[j]:
+            # An action that starts inside the margin and moves the joint back out of it is not
+            # cut (otherwise one step into the margin stops every later action: a dead end).
+            if q_start is not None and (
+                q < lo_ok[j] and q >= q_start[j] - 1e-3 or q > hi_ok[j] and q <= q_start[j] + 1e-3
+            ):
+                continue
             return f"joint_limit:{j}"
     return ""
 
@@ -163,6 +170,7 @@ def execute(tw, state_id: int | None, action, cfg: ActionConfig | None = None, o
     ee_pos, ee_quat = robot.ee_pose()
     pos, quat = target_pose(ee_pos, ee_quat, a)
     q0 = robot.arm_q()
+    q_start = q0.tolist()
     q_goal = robot.ik(pos, quat)
     t_ik = time.perf_counter() - t0
     finger = _finger_target(a)
@@ -206,7 +214,7 @@ def execute(tw, state_id: int | None, action, cfg: ActionConfig | None = None, o
             on_step(k)
         traj.append(q + [finger, finger])
         if k % cfg.check_every == 0 or k == total:
-            reason = _check(tw, cfg, static, lo_ok, hi_ok)
+            reason = _check(tw, cfg, static, lo_ok, hi_ok, q_start)
             if reason:
                 break
     t_step = time.perf_counter() - t1

@@ -153,11 +153,13 @@ def approach(state: SceneState, grasp_point, axis_yaw: float | None = None, clea
     from above, the fingers closing across ``axis_yaw`` (None: any yaw, e.g. a round cup)."""
     if state.robot is None:
         return 0.0
-    cost = funnel_cost(state.robot.ee_position, grasp_point, clear, 0.015)
     yaw, tilt = hand_axes(state)
-    if axis_yaw is not None:
-        cost += 0.1 * abs(math.remainder(yaw - axis_yaw, math.pi))
-    cost += 0.05 * tilt
+    yaw_err = 0.0 if axis_yaw is None else abs(math.remainder(yaw - axis_yaw, math.pi))
+    ee, g = np.asarray(state.robot.ee_position, float), np.asarray(grasp_point, float)
+    dxy = float(np.hypot(*(ee[:2] - g[:2])))
+    # Come down only once above the object and turned across it (6 cm per radian of yaw error).
+    hover = min(clear, 2.0 * max(dxy + 0.06 * yaw_err - 0.015, 0.0))
+    cost = dxy + abs(float(ee[2]) - (float(g[2]) + hover)) + hover + 0.3 * yaw_err + 0.1 * tilt
     if state.robot.gripper_width < OPEN_WIDTH:
         cost += 0.03
     return float(np.clip(1.0 - cost / APPROACH_SCALE, 0.0, 0.999))

@@ -61,7 +61,8 @@ class PlayDrum(Task):
     def progress(self, state: SceneState, goal: dict) -> float:
         """Dense and staged: the open gripper comes down onto the stick's handle (a funnel distance
         over the whole table, fingers across the stick), holds it, brings the head above the drum
-        and down onto the membrane; 1.0 only on success. See :func:`pwtf.tasks.more_common.staged`."""
+        and down onto the membrane, the hand kept above the drum's top; 1.0 only on success.
+        See :func:`pwtf.tasks.more_common.staged`."""
         from pwtf.tasks.more_common import approach, funnel_cost, holding, staged, stick_grasp
 
         if self.success(state, goal):
@@ -73,6 +74,9 @@ class PlayDrum(Task):
         top = point(drum.position, drum.quaternion, [0, 0, goal["membrane_z"]])
         target = top + [0.0, 0.0, goal["head_radius"] - 0.004]
         cost = funnel_cost(head_point(state, goal), target, 0.08, 0.5 * goal["membrane_radius"])
+        # The hand stays above the drum's top (the handle is outside the shell when the head is
+        # over the membrane): the head goes down by pitching the stick, not by sweeping it low.
+        cost += max(0.0, float(top[2]) + 0.03 - float(grasp[2]))
         return staged(True, 0.0, 1.0 - cost / (goal["start_distance_xy"] + 0.3))
 
     def scripted_solution(self, world: World, state: SceneState | None = None) -> list:
