@@ -7,8 +7,13 @@ resolution:
 scan:
   frames: 90
 splat:
-  # measured on cucumber_basket_s0: held-out 20.8 dB, depth error 2.8 mm (the 3000-step / 320 px
-  # fit would take ~35 min on 2 cores)
+  # measured on cucumber_basket_s0 (held-out keyframes 26-32 at 344 px): without the appearance
+  # model held-out 20.8 dB raw / 26.4 dB exposure-matched (SSIM 0.918), planning views 23.0 dB,
+  # depth error 2.5 mm; with it (learned SH-2 background, per-frame exposure, clamped render)
+  # 21.0 raw / 27.6 dB matched (SSIM 0.927), planning views 23.7 dB, depth error 2.4 mm. The scan's
+  # auto-exposure (gains 0.8-1.2) is unpredictable for an unseen frame: `psnr` is exposure-matched
+  # (per-channel least-squares gain per frame), `psnr_raw` is not. (The 3000-step / 320 px fit
+  # would take ~35 min on 2 cores.)
   train_width: 240
   eval_width: 344
   train:
@@ -16,3 +21,7 @@ splat:
     densify_until_iter: 600
     max_gaussians: 20000
     reg_from_iter: 500
+    learn_background: true
+    bg_sh_degree: 2
+    exposure: true
+    clamp_render: true
