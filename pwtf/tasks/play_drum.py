@@ -76,7 +76,7 @@ class PlayDrum(Task):
         cost = funnel_cost(head_point(state, goal), target, 0.08, 0.5 * goal["membrane_radius"])
         # The hand stays above the drum's top (the handle is outside the shell when the head is
         # over the membrane): the head goes down by pitching the stick, not by sweeping it low.
-        cost += max(0.0, float(top[2]) + 0.03 - float(grasp[2]))
+        cost += 0.5 * max(0.0, float(top[2]) + 0.005 - float(grasp[2]))
         return staged(True, 0.0, 1.0 - cost / (goal["start_distance_xy"] + 0.3))
 
     def scripted_solution(self, world: World, state: SceneState | None = None) -> list:
