@@ -18,7 +18,9 @@ HELD = ("templeSR0004.png", "templeSR0007.png", "templeSR0009.png", "templeSR001
 # held-out dB at 128x96, 150 steps, 3000 hull points: measured 22.8 (SSIM 0.74) on a loaded 2-core
 # machine in ~2-3 min; the hull initialisation alone scores 19.0 (SSIM 0.55)
 FAST_FLOOR = 21.0
-SLOW_FLOOR = 23.0
+# 192x144, 400 steps, 6000 hull points, density control to 10k: measured 25.0 dB (SSIM 0.80), 9.4 min
+# on a loaded 2-core machine
+SLOW_FLOOR = 23.5
 
 
 def _fit(datasets_dir, width, iterations, n_points, **kw):
@@ -76,7 +78,7 @@ def test_temple_fit_clears_held_out_floor(datasets_dir):
 @pytest.mark.slow
 def test_temple_longer_fit(datasets_dir):
     ps, g, app, ev, _ = _fit(
-        datasets_dir, 320, 1000, 8000, max_gaussians=20000, densify_until_iter=600, reg_from_iter=500
+        datasets_dir, 192, 400, 6000, max_gaussians=10000, densify_until_iter=300, reg_from_iter=200
     )
-    print(f"temple 320 px / 1000 steps: held-out PSNR {ev['psnr']:.2f} dB, SSIM {ev['ssim']:.3f}")
+    print(f"temple 192 px / 400 steps: held-out PSNR {ev['psnr']:.2f} dB, SSIM {ev['ssim']:.3f}")
     assert ev["psnr"] > SLOW_FLOOR
