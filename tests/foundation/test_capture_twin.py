@@ -75,7 +75,9 @@ def test_real_chain_same_twin_without_ground_truth(tmp_path, tmp_path_factory):
     assert {f"splat@{SCENE}", f"mesh@{SCENE}", f"segment@{SCENE}", f"twin@{SCENE}"} <= set(ran(out))
     metrics = _same_twin_without_ground_truth(root, tmp_path)
     print("\nci-profile twin metrics:", json.dumps(metrics["targets"], indent=1))
-    assert metrics["objects"]["cucumber"]["fscore_5mm"] > 0.3
+    # Measured 0.31 (ci: 24 frames, 160 px splats; the cucumber is barely 2.6 cm tall in the
+    # mesh): the chain and the naming are under test here, the targets on the default profile.
+    assert metrics["objects"]["cucumber"]["fscore_5mm"] > 0.2
 
 
 # ----------------------------------------------------------------------------- moved object
@@ -161,14 +163,68 @@ def _check_moved(root, floor, tmp_path):
     return moved, still
 
 
-def test_moved_object_matches_ground_truth_handmade(tmp_path, tmp_path_factory):
-    """True-surface Gaussians (test stand-ins for the splats), anchored and moved by the twin."""
+def moved_splat_psnr(root, name: str, move, twin_move=None) -> dict:
+    """The handmade scene's "true" appearance is its input Gaussians, with the true owner of each
+    (tests/segment/seg_scene.py): move the true object's Gaussians by ``move`` and the twin's
+    object by ``twin_move`` (default the same), PSNR of the twin's render within the moved
+    object's mask (where its true Gaussians cover a pixel), from the keyframe cameras."""
+    import sys
+
+    import torch
+
+    from pwtf import schemas
+    from pwtf.splat.ply import read_ply
+    from pwtf.splat.render import render
+    from pwtf.twin.pictures import compose_gaussians, pose_matrix, scaled_camera, splat_rgb
+
+    sys.path.insert(0, str(REPO / "tests" / "segment"))
+    import seg_scene
+
+    world_json = root / "data" / "scenes" / SCENE / "gt" / "world.json"
+    _, owner = seg_scene.surface_gaussians(world_json, ["cucumber", "basket"])
+    k = 1 + ["cucumber", "basket"].index(name)
+    g = read_ply(root / "data" / "splat" / SCENE / "gaussians.ply")
+    sel = torch.as_tensor(np.asarray(owner) == k)
+    truth = g.transformed(move, mask=sel)
+    alone = truth.select(sel)
+    twin_json = root / "data" / "twin" / SCENE / "twin.json"
+    obj = next(o for o in schemas.load(twin_json, schemas.Twin).objects if o.name == name)
+    T = (move if twin_move is None else twin_move) @ pose_matrix(obj.pose.position, obj.pose.quaternion)
+    twin_g = compose_gaussians(twin_json, {name: T})
+    cams = schemas.load(root / "data" / "poses" / SCENE / "cameras.json", schemas.Cameras)
+    sq, count = 0.0, 0
+    for i in np.linspace(0, len(cams.frames), 4, endpoint=False).astype(int):
+        K, w, h = scaled_camera(cams.K, cams.width, cams.height, 240)
+        c2w = np.asarray(cams.frames[i].c2w, float)
+        mask = render(alone, K, c2w, w, h, backend="numba").alpha.numpy() > 0.5
+        a, b = splat_rgb(truth, K, c2w, w, h), splat_rgb(twin_g, K, c2w, w, h)
+        d = a[mask].astype(float) - b[mask].astype(float)
+        sq, count = sq + float((d**2).sum()), count + d.size
+    mse = sq / max(count, 1)
+    return {"psnr": float(10 * np.log10(255.0**2 / max(mse, 1e-9))), "pixels": count // 3}
+
+
+def test_moved_object_matches_ground_truth_handmade(tmp_path_factory):
+    """Anchoring and object frames: the twin's cucumber, moved by a known pose, renders like the
+    scene's own cucumber Gaussians moved by the same pose (true-surface stand-ins for splats)."""
+    from pwtf import schemas
+
     root, _ = handmade_project(tmp_path_factory)
-    moved, still = _check_moved(root, 14.0, tmp_path)
-    assert abs(moved["psnr"] - still["psnr"]) < 3.0  # moving costs little: the anchoring is rigid
+    twin = schemas.load(root / "data" / "twin" / SCENE / "twin.json", schemas.Twin)
+    about = next(o for o in twin.objects if o.name == "cucumber").pose.position
+    move = _move(-0.06, 0.04, 30.0, about)
+    moved = moved_splat_psnr(root, "cucumber", move)
+    forgot = moved_splat_psnr(root, "cucumber", move, twin_move=np.eye(4))
+    print(
+        f"\nhandmade moved cucumber: PSNR {moved['psnr']:.2f} dB over {moved['pixels']} px "
+        f"(twin not moved {forgot['psnr']:.2f})"
+    )
+    assert moved["pixels"] > 500
+    assert moved["psnr"] >= 28.0, moved  # measured 33.8 dB (twin not moved: 13.6)
+    assert forgot["psnr"] < moved["psnr"] - 3.0, (forgot, moved)
 
 
 @pytest.mark.slow
 def test_moved_object_matches_ground_truth_real_splat(tmp_path, tmp_path_factory):
     root, _ = twin_project(tmp_path_factory)
-    _check_moved(root, 14.0, tmp_path)
+    _check_moved(root, 14.0, tmp_path)  # measured 16.2 dB (unmoved 19.9, twin not moved 7.6)
