@@ -12,11 +12,7 @@ def _scene(path):
 
 
 def test_every_synthetic_scene_names_its_objects_with_a_click_each():
-    scenes = [
-        p
-        for p in sorted((CONF_DIR / "scene").glob("*.yaml"))
-        if yaml.safe_load(p.read_text())["kind"] == "synthetic"
-    ]
+    scenes = [p for p in sorted((CONF_DIR / "scene").glob("*.yaml")) if _scene(p).get("kind") == "synthetic"]
     assert len(scenes) >= 40
     for path in scenes:
         task = _scene(path)["task"]
