@@ -491,6 +491,57 @@ def plan_settings(profile: str, overrides: Sequence[str], scene: str = "cucumber
     }
 
 
+def from_records(
+    specs: Sequence[TrialSpec], profile: str, overrides: Sequence[str], data_root: Path, suite_dir: Path
+) -> list[TrialOutcome]:
+    """Outcomes from the trial records as they ran (newest ``trial.json`` per scene, method and seed
+    with the same profile and overrides), whatever the current config hashes to; trials without one
+    get their not-run or not-applicable reason (one compose per method) or 'not run yet'."""
+    reasons: dict[str, tuple[str, str, str]] = {}
+    out = []
+    for spec in specs:
+        recs = []
+        for f in (suite_dir / "trials" / spec.scene / spec.method).glob(f"seed{spec.seed}-*/trial.json"):
+            try:
+                r = json.loads(f.read_text())
+            except (OSError, ValueError):
+                continue
+            if r.get("profile") == profile and r.get("overrides") == list(overrides):
+                recs.append((f.stat().st_mtime, str(f.parent), r))
+        if recs:
+            _, folder, r = max(recs, key=lambda x: x[0])
+            out.append(
+                TrialOutcome(
+                    spec,
+                    r["status"],
+                    bool(r.get("success")),
+                    r.get("reason", ""),
+                    r.get("key", ""),
+                    folder,
+                    True,
+                    r.get("timings_s", {}),
+                    r.get("twin_success"),
+                )
+            )
+            continue
+        if spec.method not in reasons:
+            cfg = compose_trial(spec, profile, overrides)
+            reasons[spec.method] = (*why_not(cfg, data_root), cfg.plan.twin)
+        status, reason, twin = reasons[spec.method]
+        if twin == "reconstruction" and status in ("", "not_run") and "reconstructed twin" in (reason or "x"):
+            status, reason = why_not_twin(spec.scene, data_root)
+        if not status:
+            status, reason = "not_run", "outside the time budget of the runs so far"
+        out.append(TrialOutcome(spec, status, False, reason))
+    return out
+
+
+def why_not_twin(scene: str, data_root: Path) -> tuple[str, str]:
+    if (data_root / "twin" / scene / "twin.json").is_file():
+        return "not_run", "outside the time budget of the runs so far"
+    return "not_run", f"no reconstructed twin, run `dvc repro twin@{scene}`"
+
+
 def run(
     protocol: str | Protocol = "ci",
     tasks: Sequence[str] = (),
@@ -505,6 +556,7 @@ def run(
     retry_failed: bool = False,
     cached_only: bool = False,
     until: float | None = None,
+    records: bool = False,
     progress: bool = True,
     write: bool = True,
 ) -> tuple[list[TrialOutcome], dict]:
@@ -526,6 +578,9 @@ def run(
     out_dir = Path(out_dir) if out_dir else data_root / "results" / protocol
     specs = trial_specs(proto, tasks, scenes, methods, seeds)
     outcomes = []
+    if records:
+        outcomes = from_records(specs, profile, overrides, data_root, suite_dir)
+        specs = []
     bar = tqdm(specs, desc=f"suite {protocol}", unit="trial", disable=not progress)
     t0 = time.perf_counter()
     for spec in bar:
@@ -554,6 +609,11 @@ def run(
             "trials_total": len(outcomes),
             "trials_run_now": sum(not o.cached and o.status in ("scored", "error") for o in outcomes),
             "trials_counted": sum(o.status in ("scored", "error") for o in outcomes),
+            "collected": "from the trial records as they ran (--from-records: newest trial.json per "
+            "scene, method, seed with this profile and overrides; their config and code may predate "
+            "later commits)"
+            if records
+            else "trials whose key matches the current config",
             "wall_time_s": round(time.perf_counter() - t0, 1),
             "command": "python -m pwtf.score.run_suite " + " ".join(sys.argv[1:]) if sys.argv[1:] else "",
         }
@@ -585,6 +645,11 @@ def main(argv: Iterable[str] | None = None) -> int:
     ap.add_argument("--dry-run", action="store_true", help="list the trials and exit")
     ap.add_argument(
         "--until", default=None, metavar="HH:MM", help="start no trial after this UTC time (today)"
+    )
+    ap.add_argument(
+        "--from-records",
+        action="store_true",
+        help="run nothing: the table from the trial records as they ran (newest per trial, any key)",
     )
     ap.add_argument(
         "--cached-only",
@@ -620,6 +685,7 @@ def main(argv: Iterable[str] | None = None) -> int:
             args.retry_failed,
             args.cached_only,
             until,
+            args.from_records,
         )
     except StageError as exc:
         print(exc, file=sys.stderr)

@@ -206,11 +206,13 @@ def markdown(rows: list[Row]) -> str:
         for f in r.not_counted if r.task != "all" else ():
             label = "not applicable" if f["status"] == "not_applicable" else "not run"
             why = f["reason"].replace(f["scene"], "<scene>")
-            skipped.setdefault((r.method, f"{label}: {why}"), set()).add(f["scene"])
+            skipped.setdefault((r.method, f"{label}: {why}"), set()).add(
+                f["scene"] if f.get("seed") is None else f"{f['scene']}/seed{f['seed']}"
+            )
     if skipped:
         lines += ["Not counted (not run / not applicable):", ""]
         lines += [
-            f"- {m} ({len(sc)} scene{'s' * (len(sc) > 1)}: {', '.join(sorted(sc))}): {why}"
+            f"- {m} ({len(sc)} trial{'s' * (len(sc) > 1)}: {', '.join(sorted(sc))}): {why}"
             for (m, why), sc in sorted(skipped.items())
         ]
         lines.append("")
