@@ -90,6 +90,9 @@ def test_resume_does_not_rerun(suite):
         (1, "not_run"),
     ]
     assert "not run yet" in listed[-1].reason
+    # --from-records: the table from the records as they ran, even after the config changed.
+    rec, _ = run(TINY, records=True, out_dir=root / "results2", **dict(kw, overrides=FAST))
+    assert [(o.status, o.key) for o in rec] == [("scored", o.key) for o in first]
     assert {p: p.stat().st_mtime_ns for p in (root / "suite" / "trials").rglob("trial.json")} == stamps
 
 
