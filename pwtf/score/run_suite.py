@@ -39,6 +39,7 @@ only from ``data/twin/<S>/twin.json``.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import os
@@ -327,8 +328,27 @@ def trial_key(spec: TrialSpec, cfg, world_json: Path | None, twin_json: Path | N
         "score": _plain(cfg.score),
         "world_sha256": _sha(world_json) if world_json else None,
         "twin_sha256": _sha(twin_json) if twin_json else None,
+        "code_sha256": code_digest(),
     }
     return _digest(data)[:12], data
+
+
+# The packages whose code decides a trial's outcome: a change there must not reuse old trials.
+_OUTCOME_CODE = ("plan", "sim", "tasks", "score", "vlm", "twin", "synth", "schemas.py")
+
+
+@functools.lru_cache(maxsize=1)
+def code_digest() -> str:
+    """sha256 over the source files of the packages that decide a trial's outcome."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for name in _OUTCOME_CODE:
+        path = root / name
+        files = [path] if path.is_file() else sorted(path.rglob("*.py"))
+        for f in files:
+            h.update(str(f.relative_to(root)).encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()
 
 
 def run_trial(

@@ -133,3 +133,16 @@ def test_protocol_sizes():
     d = trial_specs(PROTOCOLS["default"])
     per = {m: sum(t.method == m for t in d) for m in {t.method for t in d}}
     assert per["gt_twin"] == per["full"] == 80 and per["random"] == per["wo_cem"] == 32
+
+
+def test_changed_planner_code_does_not_reuse_old_trials(suite, monkeypatch):
+    """A trial's key covers the code that decides its outcome, so a fix to the planner or a task
+    reruns the trials instead of reporting results of the old code."""
+    from pwtf.score import run_suite
+
+    _, kw, first, _ = suite
+    assert "plan" in run_suite._OUTCOME_CODE and "tasks" in run_suite._OUTCOME_CODE
+    monkeypatch.setattr(run_suite, "code_digest", lambda: "0" * 64)
+    again = run(TINY, out_dir=kw["suite_dir"].parent / "results-again", cached_only=True, **kw)[0]
+    assert [o.status for o in again] == ["not_run", "not_run"]
+    assert {o.key for o in again}.isdisjoint({o.key for o in first})
