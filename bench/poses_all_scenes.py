@@ -78,7 +78,7 @@ def scene_row(ws: Path, scene: str, times: dict) -> dict:
     row["t_repro"] = wall
     path = ws / "data" / "poses" / scene / "metrics.json"
     if not path.is_file():
-        row["fail"].append("no metrics.json" + (f" (dvc repro rc={rc})" if rc else ""))
+        row["fail"].append(f"no metrics.json (dvc repro rc={rc})" if rc else "not run (no metrics.json)")
         return row
     m = json.loads(path.read_text())
     row.update(
