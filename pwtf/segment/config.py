@@ -57,6 +57,16 @@ class SegmentConfig:
     """The table plane's normal must be within this of +z (the table frame's up)."""
     seed: int = 0
     """Seed of every random choice (RANSAC)."""
+    table_cell: float = 0.04
+    """Heights are measured above the local table surface: the plane plus a per-cell (this size,
+    m) median offset of the table vertices (a TSDF table is not flat). 0: above the plane."""
+    noise_min_height: float = 4.0
+    """``min_height`` is raised to this many times the measured table noise (robust spread of
+    table vertices about the local surface) when that is larger: a noisy table does not count
+    as 'above it'."""
+    noise_grow_height: float = 3.0
+    """``grow_height`` is raised to this many times the measured table noise when larger, so
+    labels cannot grow across the table's own bumps."""
 
     # ------------------------------------------------------------------ proposals
     min_height: float = 0.006
@@ -73,6 +83,13 @@ class SegmentConfig:
     """2-D masks smaller than this are ignored."""
     track_iou: float = 0.2
     """A view's mask joins the candidate whose faces it overlaps most if the IoU is at least this."""
+    track_rings: int = 2
+    """For tracking, a mask's faces are grown by this many rings of mesh neighbours (a render
+    samples only some faces of a dense mesh; 0: off)."""
+    track_overlap: float = 0.5
+    """Failing that, it joins the candidate with the largest overlap coefficient (shared faces /
+    the smaller face set) if that is at least this (0: off). A small object in a noisy TSDF mesh
+    shows each view a different few faces: IoU stays low, yet one set lies mostly in the other."""
     vote_fraction: float = 0.5
     """A vertex takes a candidate's label if it is inside that candidate's masks in at least this
     fraction of the views that see it."""

@@ -25,7 +25,7 @@ import trimesh
 from scipy import ndimage, sparse
 
 from pwtf.segment.config import SegmentConfig
-from pwtf.segment.plane import Plane
+from pwtf.segment.plane import Plane, table_surface
 from pwtf.segment.render import Render
 
 
@@ -93,7 +93,15 @@ class MeshInfo:
     def __init__(self, mesh: trimesh.Trimesh, plane: Plane, cfg: SegmentConfig):
         self.mesh = mesh
         self.faces = np.asarray(mesh.faces)
-        self.vertex_height = plane.height(mesh.vertices)
+        normals = np.asarray(mesh.vertex_normals) if len(mesh.faces) else None
+        self.table = table_surface(mesh.vertices, plane, normals, cfg.table_cell, self.faces)
+        self.noise = self.table.noise
+        """Measured table noise (m): the spread of table vertices about the local surface."""
+        self.min_height = max(cfg.min_height, cfg.noise_min_height * self.noise)
+        """Effective 'above the table' height: ``min_height``, raised on a noisy table."""
+        self.grow_height = max(cfg.grow_height, cfg.noise_grow_height * self.noise)
+        """Effective ``grow_height``, raised on a noisy table."""
+        self.vertex_height = self.table.height(mesh.vertices)
         self.face_height = self.vertex_height[self.faces].mean(1)
         colors = getattr(mesh.visual, "vertex_colors", None)
         rgb = (
@@ -102,7 +110,7 @@ class MeshInfo:
             else np.full((len(mesh.vertices), 3), 200.0)
         )
         self.vertex_rgb = rgb
-        on_table = np.abs(self.vertex_height) < cfg.ransac_threshold
+        on_table = np.abs(self.vertex_height) < max(cfg.ransac_threshold, 2 * self.noise)
         smooth = _smooth_vertices(mesh, rgb, cfg.color_smooth_rings)
         table = smooth[on_table] if on_table.sum() > 10 else smooth
         self.table_rgb = np.median(table, 0)
@@ -111,7 +119,7 @@ class MeshInfo:
         # table differs in one channel by far more than the table's own texture does.
         dist = (np.abs(smooth - self.table_rgb) / spread).max(1)
         self.vertex_color_distance = dist
-        self.vertex_odd_color = (dist > cfg.color_threshold) & (np.abs(self.vertex_height) < cfg.min_height)
+        self.vertex_odd_color = (dist > cfg.color_threshold) & (np.abs(self.vertex_height) < self.min_height)
         self.face_odd_color = self.vertex_odd_color[self.faces].sum(1) >= 2
 
 
@@ -153,7 +161,7 @@ def _components(valid: np.ndarray, depth: np.ndarray, depth_edge: float, min_px:
 def geometry_masks(r: Render, info: MeshInfo, cfg: SegmentConfig, view: int) -> list[Mask]:
     """Masks of pixels that see faces above the table plane."""
     hit = r.face >= 0
-    above = hit & (info.face_height[np.maximum(r.face, 0)] > cfg.min_height)
+    above = hit & (info.face_height[np.maximum(r.face, 0)] > info.min_height)
     out = []
     for m in _components(above, r.depth, cfg.depth_edge, cfg.min_mask_px):
         out.append(Mask(view, "geometry", m, np.unique(r.face[m])))
@@ -170,25 +178,58 @@ def color_masks(r: Render, info: MeshInfo, cfg: SegmentConfig, view: int) -> lis
     return out
 
 
-def track_masks(masks_per_view: list[list[Mask]], num_faces: int, cfg: SegmentConfig) -> list[Track]:
-    """Link masks across views: each joins the track of its kind with the highest face IoU."""
+def track_masks(
+    masks_per_view: list[list[Mask]], num_faces: int, cfg: SegmentConfig, info: MeshInfo | None = None
+) -> list[Track]:
+    """Link masks across views: each joins the track of its kind with the highest face IoU.
+
+    With ``info``, a geometry / object mask's face set is first grown by ``cfg.track_rings`` rings of mesh
+    neighbours: an orbit render samples only some of a dense mesh's faces (a 240 px view of a
+    small object on a 4 mm TSDF mesh hits ~100 of its ~1800 faces), so two views of the same
+    object share few sampled faces."""
     tracks: list[Track] = []
+    grow = None
+    if info is not None and cfg.track_rings > 0 and len(info.faces):
+        f = info.faces
+        nf = len(f)
+        fv = sparse.csr_matrix(
+            (np.ones(3 * nf, bool), (np.repeat(np.arange(nf), 3), f.ravel())),
+            shape=(nf, len(info.mesh.vertices)),
+        )
+
+        def grow(faces: np.ndarray) -> np.ndarray:
+            sel = np.zeros(nf, bool)
+            sel[faces] = True
+            for _ in range(cfg.track_rings):
+                verts = np.asarray(fv[sel].sum(0)).ravel() > 0
+                sel = np.asarray(fv @ verts).ravel() > 0
+            return np.nonzero(sel)[0]
+
     for masks in masks_per_view:
         for m in sorted(masks, key=lambda m: -len(m.faces)):
-            best, best_iou = -1, 0.0
+            m_faces = grow(m.faces) if grow is not None and m.kind != "color" else m.faces
+            best, best_iou, best_ov, best_ov_i = -1, 0.0, 0.0, -1
             for t_i, t in enumerate(tracks):
                 if t.kind != m.kind:
                     continue
-                inter = int(t.covered[m.faces].sum())
+                inter = int(t.covered[m_faces].sum())
                 if inter == 0:
                     continue
-                iou = inter / (int(t.covered.sum()) + len(m.faces) - inter)
+                n_cov = int(t.covered.sum())
+                iou = inter / (n_cov + len(m_faces) - inter)
                 if iou > best_iou:
                     best, best_iou = t_i, iou
+                ov = inter / min(n_cov, len(m_faces))
+                if ov > best_ov:
+                    best_ov, best_ov_i = ov, t_i
+            if (best < 0 or best_iou < cfg.track_iou) and best_ov >= cfg.track_overlap > 0:
+                # A small object on a noisy mesh: each view sees a different ~100 faces of it, so
+                # face IoU stays low while most of one set lies inside the other.
+                best, best_iou = best_ov_i, cfg.track_iou
             if best < 0 or best_iou < cfg.track_iou:
                 tracks.append(Track(m.kind, np.zeros(num_faces, bool)))
                 best = len(tracks) - 1
-            tracks[best].covered[m.faces] = True
+            tracks[best].covered[m_faces] = True
             tracks[best].masks.append(m)
             m.track = best
     return tracks
@@ -232,23 +273,22 @@ def grow_labels(labels: np.ndarray, info: MeshInfo, cfg: SegmentConfig, max_iter
     neighbours carry."""
     labels = labels.copy()
     adj = _vertex_adjacency(info.mesh)
-    open_ = info.vertex_height > cfg.grow_height
+    open_ = info.vertex_height > info.grow_height
     n_labels = int(labels.max())
     if n_labels == 0:
         return labels
+    adj = adj.astype(np.float64)
     for _ in range(max_iter):
-        todo = open_ & (labels == 0)
-        if not todo.any():
+        todo = np.nonzero(open_ & (labels == 0))[0]
+        if not len(todo):
             break
-        onehot = sparse.csr_matrix(
-            (np.ones(int((labels > 0).sum())), (np.nonzero(labels > 0)[0], labels[labels > 0] - 1)),
-            shape=(len(labels), n_labels),
-        )
-        counts = (adj @ onehot).toarray()
-        reach = todo & (counts.sum(1) > 0)
+        lab = np.nonzero(labels > 0)[0]
+        onehot = sparse.csr_matrix((np.ones(len(lab)), (lab, labels[lab] - 1)), shape=(len(labels), n_labels))
+        counts = (adj[todo] @ onehot).tocsr()  # sparse: only the open vertices, not (V, labels)
+        reach = counts.getnnz(1) > 0
         if not reach.any():
             break
-        labels[reach] = counts[reach].argmax(1) + 1
+        labels[todo[reach]] = np.asarray(counts[reach].argmax(axis=1)).ravel() + 1
     return labels
 
 

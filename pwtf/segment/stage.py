@@ -218,7 +218,7 @@ def find_candidates(
     masks = []
     for i, r in enumerate(renders):
         masks.append([m for propose in proposers for m in propose(r, info, cfg, i)])
-    tracks = proposals.track_masks(masks, len(mesh.faces), cfg)
+    tracks = proposals.track_masks(masks, len(mesh.faces), cfg, info)
     kinds = [tr.kind for tr in tracks]
     vlabels = proposals.vote(renders, tracks, info, cfg)
     vlabels = proposals.grow_labels(vlabels, info, cfg)

@@ -205,3 +205,26 @@ def cached_segmentation(tmp_path_factory, views: int = 30) -> dict:
         out = write_segmentation(seg, tmp_path_factory.mktemp("segment") / "segment", cfg)
         _CACHE[key] = {"seg": seg, "cfg": cfg, "seconds": seconds, "objects_json": out, "scene": scene}
     return _CACHE[key]
+
+
+def bumpy_scene(seed: int = 0) -> trimesh.Trimesh:
+    """One connected height-field mesh like a TSDF table fused from estimated poses: a 0.4 m
+    table (4 mm grid) that bulges by +-5 mm (smooth) with 1.5 mm noise, and a small low object
+    (a cucumber: 15 x 3.2 cm footprint, 2.6 cm tall) centred at (0.2, 0.0) grown out of it."""
+    n = 101
+    xs = np.linspace(0.0, 0.4, n)
+    gx, gy = np.meshgrid(xs, xs - 0.2)
+    rng = np.random.default_rng(seed)
+    z = 0.005 * np.sin(2 * np.pi * gx / 0.2) * np.cos(2 * np.pi * gy / 0.25)
+    z += rng.normal(0.0, 0.0015, z.shape)
+    rho2 = ((gx - 0.2) / 0.075) ** 2 + (gy / 0.016) ** 2
+    z += np.where(rho2 < 1, 0.026 * np.sqrt(np.clip(1 - rho2, 0, 1)), 0.0)
+    verts = np.stack([gx.ravel(), gy.ravel(), z.ravel()], 1)
+    i = np.arange(n - 1)
+    a = (i[:, None] * n + i[None, :]).ravel()
+    faces = np.concatenate([np.stack([a, a + 1, a + n + 1], 1), np.stack([a, a + n + 1, a + n], 1)])
+    rgb = np.clip(rng.normal(150, 6, (n * n, 3)), 0, 255)
+    rgb[rho2.ravel() < 1] = [60, 160, 60]
+    return trimesh.Trimesh(
+        verts, faces, vertex_colors=np.c_[rgb, np.full(n * n, 255)].astype(np.uint8), process=False
+    )

@@ -196,3 +196,39 @@ def test_a_2d_segmenter_plugs_in_as_a_proposer():
     assert [c.kind for c in seg.candidates] == ["object"]
     lo, hi = seg.object_mesh(0).bounds
     assert np.allclose(hi, [0.15, -0.03, 0.06], atol=0.006)
+
+
+# ----------------------------------------------------------------------------- noisy TSDF-like table
+
+
+def _footprint_checks(seg):
+    obj = seg.object_mesh(0)
+    v = obj.vertices
+    inside = ((v[:, 0] - 0.2) / 0.085) ** 2 + (v[:, 1] / 0.026) ** 2 < 1  # the footprint + 1 cm
+    w = obj.area_faces[:, None]
+    centroid = (obj.triangles_center * w).sum(0) / w.sum()
+    return obj.bounds, inside.mean(), centroid
+
+
+def test_small_object_on_a_bumpy_noisy_table_does_not_leak():
+    """A 2.6 cm tall cucumber on a table that bulges +-5 mm with 1.5 mm noise (one connected mesh,
+    as TSDF fusion makes it): heights over the local table surface, thresholds raised to the
+    measured table noise. Over a single plane (the old behaviour) the cucumber leaks across the
+    table's bumps."""
+    from pwtf.segment.proposals import MeshInfo
+
+    mesh = seg_scene.bumpy_scene()
+    kw = dict(movable=["cucumber"], points={"cucumber": [0.2, 0.0, 0.02]}, **FAST)
+    info = MeshInfo(mesh, fit_plane(mesh.vertices), SegmentConfig())
+    assert 0.001 < info.noise < 0.0025  # the 1.5 mm noise, plus what the 4 cm cells do not follow
+    seg = segment(mesh, "put the cucumber away", None, SegmentConfig(**kw))
+    (lo, hi), inside, centroid = _footprint_checks(seg)
+    assert inside > 0.97
+    assert np.allclose(lo[:2], [0.125, -0.016], atol=0.008) and np.allclose(
+        hi[:2], [0.275, 0.016], atol=0.008
+    )
+    assert np.linalg.norm(centroid[:2] - [0.2, 0.0]) < 0.005
+    # One plane and the configured thresholds alone: the candidate grows over the table.
+    flat = SegmentConfig(table_cell=0.0, noise_min_height=0.0, noise_grow_height=0.0, **kw)
+    (lo, hi), inside, _ = _footprint_checks(segment(mesh, "put the cucumber away", None, flat))
+    assert inside < 0.8 and hi[1] - lo[1] > 0.06
