@@ -70,7 +70,8 @@ class ScoreConfig:
     finger_force: float = 40.0
     """Finger motor force (N) while the fingers move freely (and for the twin replay)."""
     grasp_squeeze_m: float = 0.001
-    """How far inside the contact width a stopped finger is commanded, so it keeps pressing."""
+    """How far the fingers must be commanded open beyond their width at contact before a latched
+    grasp releases (smaller re-commands, e.g. rows that keep saying 'closed', keep holding)."""
     settle_steps: int = 0
     """Extra simulation steps holding the last targets after the trajectory ends."""
     success_when: Literal["any_step", "final"] = "any_step"
@@ -540,6 +541,14 @@ class Replayer:
                 physicsClientId=self.lw.client,
             )
 
+    def _hold_grasp(self) -> None:
+        """A latched grasp keeps squeezing with the grasp force, as the Franka Hand's force-controlled
+        grasp does: both fingers are driven towards closed with the motor force capped at
+        ``grasp_force``, so each saturates against the object and presses with that force. (Targets
+        at the contact width instead let each finger stop pressing once it reaches its target: the
+        grasp went slack and the object slipped out, issue 8.)"""
+        self._fingers([0.0] * len(self.fingers), self.cfg.grasp_force)
+
     def step(self, row: np.ndarray, step_index: int) -> None:
         cid, robot, cfg = self.lw.client, self.robot, self.cfg
         p.setJointMotorControlArray(
@@ -556,22 +565,22 @@ class Replayer:
             self._fingers(want, cfg.finger_force)
         else:
             q = [p.getJointState(robot.body, f, physicsClientId=cid)[0] for f in self.fingers]
-            if self.latched is not None and np.any(want > np.asarray(self.latched) + 1e-4):
+            if self.latched is not None and np.any(want > np.asarray(self.latched) + cfg.grasp_squeeze_m):
                 self.latched = None  # an opening command releases the grasp
             if self.latched is None:
                 closing = bool(np.all(want < np.asarray(q) - 1e-4))
                 fa, fb = self._finger_contact_force()
                 if closing and min(fa, fb) >= cfg.grasp_force:
                     # The real gripper stops at the force threshold and holds with it.
-                    self.latched = [max(0.0, v - cfg.grasp_squeeze_m) for v in q]
+                    self.latched = list(q)
                     self.grasps.append(
                         dict(row=self.row, step=step_index, width=float(sum(q)), force=float(min(fa, fb)))
                     )
-                    self._fingers(self.latched, cfg.grasp_force)
+                    self._hold_grasp()
                 else:
                     self._fingers(want, cfg.finger_force)
             else:
-                self._fingers(self.latched, cfg.grasp_force)
+                self._hold_grasp()
         self.lw.step(1)
         self.row += 1
         v = [s[1] for s in p.getJointStates(robot.body, list(range(N_ARM)), physicsClientId=cid)]
