@@ -556,6 +556,65 @@ def from_records(
     return out
 
 
+def rescore_records(
+    specs: Sequence[TrialSpec],
+    profile: str,
+    overrides: Sequence[str],
+    data_root: Path,
+    suite_dir: Path,
+    progress: bool = True,
+) -> int:
+    """Re-execute the kept episodes of the newest trial records in the ground-truth world with the
+    current scoring code (planning is not rerun), updating each ``trial.json`` with the new verdict
+    and what it replaced. For a fix in execution or judging, where replanning would cost hours."""
+    from tqdm import tqdm
+
+    from pwtf.score.stage import main as score_main
+
+    todo = []
+    for o in from_records(specs, profile, overrides, data_root, suite_dir):
+        folder = Path(o.folder) if o.folder else None
+        if o.status == "scored" and folder is not None and (folder / "episode" / "episode.json").is_file():
+            todo.append((o.spec, folder))
+    for spec, folder in tqdm(todo, desc="rescore", unit="trial", disable=not progress):
+        record = folder / "trial.json"
+        r = json.loads(record.read_text())
+        cfg = compose_trial(spec, profile, overrides)
+        score_cfg = _plain(cfg.score)
+        score_cfg.pop("method", None)
+        score_cfg.update(
+            twin_json=r["twin_json"], method=spec.method, data_root=str(data_root), twin=cfg.plan.twin
+        )
+        t0 = time.perf_counter()
+        try:
+            metrics = score_main(
+                r["world_json"], folder / "episode", folder / "score", score_cfg, scene=spec.scene
+            )
+            new = {
+                "status": "scored",
+                "success": bool(metrics["success"]),
+                "reason": metrics.get("reason", ""),
+            }
+            new["twin_success"] = metrics.get("twin_success")
+        except Exception as exc:  # noqa: BLE001 - a trial that breaks is a recorded failure
+            new = {
+                "status": "error",
+                "success": False,
+                "reason": f"score failed: {type(exc).__name__}: {exc}",
+            }
+            new["twin_success"] = None
+        previous = {k: r.get(k) for k in ("status", "success", "reason", "twin_success")}
+        r.update(new)
+        r.setdefault("timings_s", {})["score"] = round(time.perf_counter() - t0, 3)
+        r["rescored"] = {
+            "code_sha256": code_digest(),
+            "at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "previous": previous,
+        }
+        write_json(record, r, STAGE)
+    return len(todo)
+
+
 def why_not_twin(scene: str, data_root: Path) -> tuple[str, str]:
     if (data_root / "twin" / scene / "twin.json").is_file():
         return "not_run", "outside the time budget of the runs so far"
@@ -579,6 +638,7 @@ def run(
     records: bool = False,
     progress: bool = True,
     write: bool = True,
+    rescore: bool = False,
 ) -> tuple[list[TrialOutcome], dict]:
     """Run (or resume) a protocol; write the results; return the outcomes and the output paths.
 
@@ -598,6 +658,9 @@ def run(
     out_dir = Path(out_dir) if out_dir else data_root / "results" / protocol
     specs = trial_specs(proto, tasks, scenes, methods, seeds)
     outcomes = []
+    if rescore:
+        rescore_records(specs, profile, overrides, data_root, suite_dir, progress)
+        records = True
     if records:
         outcomes = from_records(specs, profile, overrides, data_root, suite_dir)
         specs = []
@@ -632,6 +695,11 @@ def run(
             "collected": "from the trial records as they ran (--from-records: newest trial.json per "
             "scene, method, seed with this profile and overrides; their config and code may predate "
             "later commits)"
+            + (
+                "; episodes re-executed and judged with the current scoring code (--rescore)"
+                if rescore
+                else ""
+            )
             if records
             else "trials whose key matches the current config",
             "wall_time_s": round(time.perf_counter() - t0, 1),
@@ -672,6 +740,12 @@ def main(argv: Iterable[str] | None = None) -> int:
         help="run nothing: the table from the trial records as they ran (newest per trial, any key)",
     )
     ap.add_argument(
+        "--rescore",
+        action="store_true",
+        help="plan nothing: re-execute the newest records' episodes with the current scoring code, "
+        "update their trial.json, then the table as --from-records",
+    )
+    ap.add_argument(
         "--cached-only",
         action="store_true",
         help="run nothing: write the results from the cached trials, the others listed as not run",
@@ -706,6 +780,7 @@ def main(argv: Iterable[str] | None = None) -> int:
             args.cached_only,
             until,
             args.from_records,
+            rescore=args.rescore,
         )
     except StageError as exc:
         print(exc, file=sys.stderr)

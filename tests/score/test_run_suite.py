@@ -4,6 +4,7 @@ a broken trial recorded as a failure with its reason, and methods that are not r
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -146,3 +147,24 @@ def test_changed_planner_code_does_not_reuse_old_trials(suite, monkeypatch):
     again = run(TINY, out_dir=kw["suite_dir"].parent / "results-again", cached_only=True, **kw)[0]
     assert [o.status for o in again] == ["not_run", "not_run"]
     assert {o.key for o in again}.isdisjoint({o.key for o in first})
+
+
+def test_rescore_rejudges_kept_episodes_without_replanning(suite, tmp_path):
+    """--rescore re-executes each record's episode with the current scoring code: same code, same
+    verdict; the plan is not rerun; the record says what it replaced."""
+    import shutil
+
+    root, kw, first, _ = suite
+    suite_dir = tmp_path / "suite"
+    shutil.copytree(kw["suite_dir"], suite_dir)
+    actions = sorted(suite_dir.rglob("actions.json"))
+    before = {a: a.stat().st_mtime_ns for a in actions}
+    out, _ = run(TINY, **{**kw, "suite_dir": suite_dir}, out_dir=tmp_path / "results", rescore=True)
+    assert [(o.spec.method, o.status, o.success) for o in out] == [
+        (o.spec.method, o.status, o.success) for o in first
+    ]
+    assert before and {a: a.stat().st_mtime_ns for a in actions} == before
+    for o in out:
+        rec = json.loads((Path(o.folder) / "trial.json").read_text())
+        assert rec["rescored"]["previous"]["success"] == rec["success"]
+        assert len(rec["rescored"]["code_sha256"]) == 64
