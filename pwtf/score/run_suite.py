@@ -351,6 +351,17 @@ def code_digest() -> str:
     return h.hexdigest()
 
 
+def _score_config(cfg, spec: TrialSpec, twin_json, data_root: Path) -> dict:
+    """The score stage's config for one trial: the composed score section, judged against the
+    trial's twin under the trial's method name."""
+    score_cfg = _plain(cfg.score)
+    score_cfg.pop("method", None)
+    score_cfg.update(
+        twin_json=str(twin_json), method=spec.method, data_root=str(data_root), twin=cfg.plan.twin
+    )
+    return score_cfg
+
+
 def run_trial(
     spec: TrialSpec,
     profile: str,
@@ -429,11 +440,7 @@ def run_trial(
         }
         stage = "score"
         t0 = time.perf_counter()
-        score_cfg = _plain(cfg.score)
-        score_cfg.pop("method", None)
-        score_cfg.update(
-            twin_json=str(twin_json), method=spec.method, data_root=str(data_root), twin=cfg.plan.twin
-        )
+        score_cfg = _score_config(cfg, spec, twin_json, data_root)
         metrics = score_main(world_json, folder / "episode", folder / "score", score_cfg, scene=spec.scene)
         timings["score"] = time.perf_counter() - t0
         status, success, reason = "scored", bool(metrics["success"]), metrics.get("reason", "")
@@ -580,11 +587,7 @@ def rescore_records(
         record = folder / "trial.json"
         r = json.loads(record.read_text())
         cfg = compose_trial(spec, profile, overrides)
-        score_cfg = _plain(cfg.score)
-        score_cfg.pop("method", None)
-        score_cfg.update(
-            twin_json=r["twin_json"], method=spec.method, data_root=str(data_root), twin=cfg.plan.twin
-        )
+        score_cfg = _score_config(cfg, spec, r["twin_json"], data_root)
         t0 = time.perf_counter()
         try:
             metrics = score_main(
