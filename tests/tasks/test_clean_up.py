@@ -19,13 +19,6 @@ def worlds(tmp_path_factory):
     return make_worlds(TASK, tmp_path_factory)
 
 
-@pytest.fixture
-def client():
-    cid = W.new_client()
-    yield cid
-    p.disconnect(cid)
-
-
 def test_instruction_and_spill_in_world_json(worlds):
     from pwtf import schemas
 

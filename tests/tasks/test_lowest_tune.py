@@ -19,7 +19,6 @@ from more_helpers import (
 )
 
 from pwtf import schemas
-from pwtf.synth import world as W
 from pwtf.tasks import get_task
 from pwtf.tasks.state import capture
 
@@ -29,13 +28,6 @@ TASK = "lowest_tune"
 @pytest.fixture(scope="module")
 def worlds(tmp_path_factory):
     return make_worlds(TASK, tmp_path_factory)
-
-
-@pytest.fixture
-def client():
-    cid = W.new_client()
-    yield cid
-    p.disconnect(cid)
 
 
 def test_instruction_and_graded_bars(worlds):

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pybullet as p
 import pytest
 from more_helpers import (
     SEEDS,
@@ -16,7 +15,6 @@ from more_helpers import (
     with_hold,
 )
 
-from pwtf.synth import world as W
 from pwtf.tasks import get_task
 from pwtf.tasks.state import capture
 
@@ -26,13 +24,6 @@ TASK = "play_drum"
 @pytest.fixture(scope="module")
 def worlds(tmp_path_factory):
     return make_worlds(TASK, tmp_path_factory)
-
-
-@pytest.fixture
-def client():
-    cid = W.new_client()
-    yield cid
-    p.disconnect(cid)
 
 
 def test_instruction():

@@ -31,13 +31,6 @@ def worlds(tmp_path_factory):
     return out
 
 
-@pytest.fixture
-def client():
-    cid = W.new_client()
-    yield cid
-    p.disconnect(cid)
-
-
 def load(worlds, task, seed, client, robot=False):
     root, _ = worlds[task, seed]
     return W.build_world(root / "world.json", client, robot=robot)

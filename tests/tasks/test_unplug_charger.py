@@ -9,7 +9,6 @@ import pytest
 from more_helpers import SEEDS, check_false_at_start, check_settled, load, make_worlds, run_scripted
 
 from pwtf import schemas
-from pwtf.synth import world as W
 from pwtf.synth.objects_more import PLUG_BREAK_FORCE
 from pwtf.tasks import get_task
 from pwtf.tasks.state import capture
@@ -22,13 +21,6 @@ TASK = "unplug_charger"
 @pytest.fixture(scope="module")
 def worlds(tmp_path_factory):
     return make_worlds(TASK, tmp_path_factory)
-
-
-@pytest.fixture
-def client():
-    cid = W.new_client()
-    yield cid
-    p.disconnect(cid)
 
 
 def test_instruction():

@@ -9,7 +9,6 @@ import pybullet as p
 import pytest
 from more_helpers import SEEDS, check_false_at_start, check_settled, load, make_worlds, run_scripted
 
-from pwtf.synth import world as W
 from pwtf.tasks import get_task
 from pwtf.tasks.state import capture
 
@@ -19,13 +18,6 @@ TASK = "water_plant"
 @pytest.fixture(scope="module")
 def worlds(tmp_path_factory):
     return make_worlds(TASK, tmp_path_factory)
-
-
-@pytest.fixture
-def client():
-    cid = W.new_client()
-    yield cid
-    p.disconnect(cid)
 
 
 def test_instruction():
