@@ -61,7 +61,8 @@ class TwinBuildConfig:
     voxel_m: float = 0.002
     """Voxel edge of the object solids (closed meshes, volumes)."""
     smooth_iterations: int = 5
-    """Taubin smoothing passes over the voxel boundary of each solid (0 keeps the voxel steps)."""
+    """Taubin smoothing passes (shrink + inflate) over the voxel boundary of each solid (0 keeps
+    the voxel steps); see :func:`taubin_smooth`."""
     density: float = 900.0
     """kg/m^3: mass = solid volume x density (the ground-truth twin uses the same guess)."""
     min_mass: float = 0.01
@@ -220,11 +221,47 @@ def solid_from_surface(surface: trimesh.Trimesh, plane: Plane, voxel: float, smo
     local = lo + corners * voxel
     mesh = trimesh.Trimesh(local @ T[:3, :3].T + T[:3, 3], tris, process=False)
     if smooth > 0 and len(tris):
-        bottom = corners[:, 2] == 0
-        keep = mesh.vertices[bottom].copy()
-        trimesh.smoothing.filter_taubin(mesh, iterations=smooth)
-        mesh.vertices[bottom] = keep  # the bottom stays on the table
+        smoothed = taubin_smooth(local, tris, pinned=corners[:, 2] == 0, iterations=smooth)
+        mesh.vertices = smoothed @ T[:3, :3].T + T[:3, 3]  # the bottom stays on the table
     return Solid(occ, lo, voxel, T, mesh)
+
+
+def taubin_smooth(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    pinned: np.ndarray | None = None,
+    iterations: int = 5,
+    lamb: float = 0.5,
+    mu: float = 0.53,
+) -> np.ndarray:
+    """Taubin smoothing (a shrink step ``lamb`` then an inflate step ``mu`` per iteration) with the
+    umbrella operator over each vertex's *distinct* neighbours; ``pinned`` vertices do not move.
+
+    Not ``trimesh.smoothing.filter_taubin``: its operator counts an edge once per face using it
+    but sums each neighbour once, so at the non-manifold corners of a voxel boundary (two voxels
+    touching along an edge) its weights sum to 5/6-11/12 instead of 1 and every step pulls such a
+    vertex towards the coordinate origin, then pushes it away: a spike of ~1 % of the vertices
+    reaching ~9 cm out of a cucumber, which the convex hulls and the mesh's centre of mass followed."""
+    import scipy.sparse as sp
+
+    v = np.asarray(vertices, float).copy()
+    n = len(v)
+    f = np.asarray(faces, np.int64)
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    e = np.unique(np.sort(e, axis=1), axis=0)
+    e = e[e[:, 0] != e[:, 1]]
+    adj = sp.coo_matrix(
+        (np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), (n, n)
+    ).tocsr()
+    adj.data[:] = 1.0  # distinct neighbours, whatever the coo summed
+    deg = np.asarray(adj.sum(1)).ravel()
+    free = (deg > 0) if pinned is None else (deg > 0) & ~np.asarray(pinned, bool)
+    inv = np.where(deg > 0, 1.0 / np.maximum(deg, 1), 0.0)[:, None]
+    for _ in range(iterations):
+        for w in (lamb, -mu):
+            delta = adj @ v * inv - v
+            v[free] += w * delta[free]
+    return v
 
 
 # ----------------------------------------------------------------------------- collision
