@@ -1,0 +1,243 @@
+"""Table of the splat, mesh and twin_metrics stages' metrics over every scene of DVC workspaces.
+
+    python bench/mesh_all_scenes.py WORKSPACE [WORKSPACE ...] [--out FILE] [--note TEXT]
+        [--times LOG ...] [--psnr DB] [--depth MM] [--chamfer MM]
+
+Reads ``data/splat/<scene>/metrics.json``, ``data/mesh/<scene>/metrics.json`` and (where present)
+``data/twin_metrics/<scene>/metrics.json`` of each workspace (the scenes listed in its
+``pipeline.yaml``; a scene is taken from the first workspace that has its splat or mesh metrics,
+and one that none has is reported as not run), and the profile from ``pipeline.yaml``. Each scene
+is checked against the issue's targets for the default synthetic scenes (held-out PSNR >= 28 dB,
+median depth error <= 4 mm, mesh chamfer <= 5 mm; ``--psnr``, ``--depth``, ``--chamfer`` change
+them); the ``ci`` profile is not held to them by design (160 px, 300 steps) but is checked the
+same way. The twin columns are the worst movable object's F-score@5 mm, volumetric IoU and
+centroid error, as ``twin_metrics`` reports them (``targets.*.worst_movable``).
+
+``--times`` reads runner logs' ``END <scene> rc=<rc> wall=<s>s [stages=a+b+...]`` lines: the exit
+status and wall time of each ``dvc repro --single-item <stage>@<scene> ...`` call; the column
+``ran`` lists the stages whose outputs exist. Prints the table as Markdown (one row per scene,
+then min / median / max per column and profile, then the misses) and writes it to ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+TARGETS = {"psnr": 28.0, "depth": 4.0, "chamfer": 5.0}
+
+# (key in a row, column header, format)
+COLUMNS = [
+    ("psnr", "PSNR dB", "{:.2f}"),
+    ("psnr_raw", "PSNR raw dB", "{:.2f}"),
+    ("psnr_plan", "PSNR plan views dB", "{:.2f}"),
+    ("depth", "depth err mm", "{:.2f}"),
+    ("n_gauss", "Gaussians", "{:.0f}"),
+    ("fit_s", "fit s", "{:.0f}"),
+    ("chamfer", "chamfer mm", "{:.2f}"),
+    ("acc", "accuracy mm", "{:.2f}"),
+    ("comp", "complete mm", "{:.2f}"),
+    ("fscore", "worst F@5mm", "{:.2f}"),
+    ("iou", "worst IoU", "{:.2f}"),
+    ("centroid", "worst centroid mm", "{:.1f}"),
+    ("wall", "repro s", "{:.0f}"),
+]
+STAGES = ["splat", "mesh", "segment", "twin", "twin_metrics", "twin_gt"]
+
+
+def _yaml(path: Path) -> dict:
+    return yaml.safe_load(path.read_text()) if path.is_file() else {}
+
+
+def _json(path: Path) -> dict | None:
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def read_times(logs: list[Path]) -> dict[str, list[tuple[str, int, float]]]:
+    """{scene: [(stages, rc, wall seconds), ...]} from runner logs, in log order."""
+    out: dict[str, list] = {}
+    for log in logs:
+        for line in Path(log).read_text().splitlines():
+            m = re.match(r"END (\S+) rc=(\d+) wall=(\d+)s(?: stages=(\S+))?", line)
+            if m:
+                out.setdefault(m.group(1), []).append((m.group(4) or "?", int(m.group(2)), float(m.group(3))))
+    return out
+
+
+def _worst(tm: dict, key: str):
+    """The worst movable object's value of ``key`` (twin_metrics' own summary, else over objects)."""
+    t = tm.get("targets", {}).get(key)
+    if t is not None:
+        return t.get("worst_movable")
+    vals = [o.get(key) for o in tm.get("objects", {}).values() if o.get(key) is not None]
+    if not vals:
+        return None
+    return max(vals) if key == "centroid_error_mm" else min(vals)
+
+
+def scene_row(ws: Path, scene: str, times: dict, targets: dict) -> dict:
+    """One scene's figures and its misses against the targets."""
+    d = ws / "data"
+    row = {"scene": scene, "fail": [], "miss": []}
+    row["ran"] = [st for st in STAGES if (d / st / scene).is_dir() and any((d / st / scene).iterdir())]
+    calls = times.get(scene, [])
+    # the latest call of each stage group decides; a failure that a later call fixed is not reported
+    last = {}
+    for st, rc, wall in calls:
+        last[st] = (rc, wall)
+    bad = [f"dvc repro {st.replace('+', ' ')} rc={rc}" for st, (rc, _) in last.items() if rc]
+    row["rc"] = max((rc for rc, _ in last.values()), default=None)
+    row["wall"] = sum(w for _, w in last.values()) if last else None
+    row["fail"] += bad
+    sp = _json(d / "splat" / scene / "metrics.json")
+    me = _json(d / "mesh" / scene / "metrics.json")
+    tm = _json(d / "twin_metrics" / scene / "metrics.json")
+    row["has"] = sp is not None or me is not None
+    if sp is None:
+        row["fail"].append("no splat metrics.json")
+    else:
+        row.update(
+            psnr=sp.get("psnr"),
+            psnr_raw=sp.get("psnr_raw"),
+            psnr_plan=sp.get("psnr_planning_views"),
+            depth=sp.get("depth_error_mm_median"),
+            n_gauss=sp.get("num_gaussians"),
+            fit_s=sp.get("fit_time_s"),
+            exposure=sp.get("exposure_matched"),
+        )
+        if row["psnr"] is None or row["psnr"] < targets["psnr"]:
+            row["miss"].append(f"PSNR {_num(row['psnr'], '.2f')} dB")
+        if row["depth"] is None or row["depth"] > targets["depth"]:
+            row["miss"].append(f"depth {_num(row['depth'], '.2f')} mm")
+    if me is None:
+        row["fail"].append("no mesh metrics.json")
+    else:
+        row.update(chamfer=me.get("chamfer_mm"), acc=me.get("accuracy_mm"), comp=me.get("completeness_mm"))
+        if row["chamfer"] is None or row["chamfer"] > targets["chamfer"]:
+            row["miss"].append(f"chamfer {_num(row['chamfer'], '.2f')} mm")
+    if tm is not None:
+        row.update(
+            fscore=_worst(tm, "fscore_5mm"),
+            iou=_worst(tm, "volume_iou"),
+            centroid=_worst(tm, "centroid_error_mm"),
+            twin_targets={k: v.get("met") for k, v in tm.get("targets", {}).items()},
+        )
+    return row
+
+
+def _num(v, fmt: str) -> str:
+    return "missing" if v is None else format(v, fmt)
+
+
+def _cell(v, fmt) -> str:
+    if v is None:
+        return "–"
+    return fmt.format(v) if fmt else str(v)
+
+
+def table(rows: list[dict]) -> str:
+    head = ["scene", "profile", "ran", "rc"] + [c[1] for c in COLUMNS] + ["misses (PSNR / depth / chamfer)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        ran = "+".join(st.replace("twin_metrics", "tm").replace("twin_gt", "gt") for st in r["ran"]) or "–"
+        cells = [r["scene"], r["profile"], ran, _cell(r["rc"], None)]
+        cells += [_cell(r.get(k), f) for k, _, f in COLUMNS]
+        notes = r["fail"] + r["miss"]
+        cells.append("ok" if not notes else "; ".join(r["fail"] + r["miss"]))
+        if r["fail"]:
+            cells[-1] = "**" + cells[-1] + "**"
+        lines.append("| " + " | ".join(cells) + " |")
+    for profile in sorted({r["profile"] for r in rows}):
+        group = [r for r in rows if r["profile"] == profile and r["has"]]
+        if not group:
+            continue
+        for name, fn in (("min", np.min), ("median", np.median), ("max", np.max)):
+            cells = [f"*{name}*", profile, f"{len(group)} scenes", ""]
+            for k, _, f in COLUMNS:
+                vals = [r[k] for r in group if r.get(k) is not None]
+                cells.append(_cell(float(fn(vals)) if vals else None, f))
+            n_ok = sum(not (r["fail"] or r["miss"]) for r in group)
+            cells.append(f"{n_ok}/{len(group)} meet all three" if name == "min" else "")
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("workspaces", nargs="+", type=Path)
+    ap.add_argument("--out", type=Path, default=None, help="write the Markdown here")
+    ap.add_argument("--note", default="", help="text put above the table (date, machine, load)")
+    ap.add_argument("--times", nargs="*", type=Path, default=[], help="runner logs with END lines")
+    ap.add_argument("--psnr", type=float, default=TARGETS["psnr"], help="held-out PSNR target (dB, >=)")
+    ap.add_argument(
+        "--depth", type=float, default=TARGETS["depth"], help="median depth error target (mm, <=)"
+    )
+    ap.add_argument("--chamfer", type=float, default=TARGETS["chamfer"], help="mesh chamfer target (mm, <=)")
+    args = ap.parse_args(argv)
+    targets = {"psnr": args.psnr, "depth": args.depth, "chamfer": args.chamfer}
+    times = read_times(args.times)
+    by_scene: dict[str, dict] = {}  # a scene's row from the first workspace that has its metrics
+    for ws in args.workspaces:
+        pipe = _yaml(ws / "pipeline.yaml")
+        scenes = pipe.get("scenes") or sorted(p.name for p in (ws / "data" / "splat").glob("*"))
+        for s in scenes:
+            row = scene_row(ws, s, times, targets)
+            row["profile"] = pipe.get("profile", "?")
+            if s not in by_scene or (row["has"] and not by_scene[s]["has"]):
+                by_scene[s] = row
+    rows = list(by_scene.values())
+    rows.sort(key=lambda r: (r["scene"].rsplit("_s", 1)[-1], r["scene"]))
+    ran = [r for r in rows if r["has"]]
+    fails = [r for r in rows if r["fail"]]
+    misses = [r for r in ran if r["miss"]]
+    n_exp = sum(bool(r.get("exposure")) for r in ran)
+    parts = [
+        "# splat and mesh stages (and the twin's objects) on every synthetic scene",
+        "",
+        args.note.strip(),
+        "",
+        f"Targets (issue #5, for the default profile on the default synthetic scenes): held-out PSNR >= "
+        f"{targets['psnr']:g} dB, median depth error <= {targets['depth']:g} mm, chamfer <= "
+        f"{targets['chamfer']:g} mm. The `ci` profile is not held to them (it is sized to run splat + "
+        "mesh in about two minutes), but its rows are checked the same way. `PSNR`: held-out frames "
+        f"(a separate stretch of the orbit), exposure-matched where the stage matched it ({n_exp} of "
+        f"{len(ran)} scenes), `PSNR raw`: without the gain; `PSNR plan views`: the four planning "
+        "views rendered from ground truth. `worst F@5mm / IoU / centroid`: the twin's worst movable "
+        "object (issue #6 targets: >= 0.8, >= 0.7, <= 5 mm). `ran`: stages whose outputs exist "
+        "(tm = twin_metrics, gt = twin_gt); `rc`: the worst exit status of the runner's `dvc repro` "
+        "calls for the scene; `repro s`: their summed wall time.",
+        "",
+        table(rows),
+        "",
+        f"Scenes with splat or mesh metrics: {len(ran)} of {len(rows)}; meeting all three targets: "
+        f"{len(ran) - len(misses)} of {len(ran)}.",
+    ]
+    if fails:
+        parts += ["", "Not run or failed:"] + [f"- {r['scene']}: {'; '.join(r['fail'])}" for r in fails]
+    if misses:
+        counts = {
+            k: sum(any(m.startswith(k) for m in r["miss"]) for r in misses)
+            for k in ("PSNR", "depth", "chamfer")
+        }
+        parts += [
+            "",
+            "Misses per target: " + ", ".join(f"{k} {v}/{len(ran)}" for k, v in counts.items()) + ".",
+        ]
+    text = "\n".join(parts).replace("\n\n\n", "\n\n") + "\n"
+    print(text)
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = args.out.with_suffix(args.out.suffix + ".tmp")
+        tmp.write_text(text)
+        tmp.replace(args.out)
+    return 1 if fails else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
