@@ -25,6 +25,9 @@ REGION = (0.34, 0.9, -0.28, 0.3)
 ON_TOL = 0.005
 """Head bottom at most this far above the bar's top counts as on it, metres."""
 
+HEAD_UP_W = 0.3
+"""Metres of held-stage cost per unit of :func:`pwtf.tasks.more_common.head_up_cost`."""
+
 
 @register_task
 class LowestTune(Task):
@@ -86,7 +89,14 @@ class LowestTune(Task):
         over the whole table, fingers across the stick), holds it, brings the head above the
         longest bar and down onto its centre; 1.0 only on success.
         See :func:`pwtf.tasks.more_common.staged`."""
-        from pwtf.tasks.more_common import approach, funnel_cost, holding, staged, stick_grasp
+        from pwtf.tasks.more_common import (
+            approach,
+            funnel_cost,
+            head_up_cost,
+            holding,
+            staged,
+            stick_grasp,
+        )
 
         if self.success(state, goal):
             return 1.0
@@ -97,6 +107,8 @@ class LowestTune(Task):
         hx, hy, hz = goal["target_half_extents"]
         target = point(bar.position, bar.quaternion, [0, 0, hz]) + [0.0, 0.0, goal["head_radius"] - 0.003]
         cost = funnel_cost(head_point(state, goal), target, 0.08, 0.5 * goal["head_radius"])
+        # The head goes down by tipping the stick head-down, the hand clear of the bars.
+        cost += HEAD_UP_W * head_up_cost(state, goal)
         return staged(True, 0.0, 1.0 - cost / (goal["start_distance_xy"] + 0.3))
 
     def scripted_solution(self, world: World, state: SceneState | None = None) -> list:

@@ -191,3 +191,17 @@ def stick_grasp(state: SceneState, goal: dict) -> tuple[np.ndarray, float]:
     g[2] = max(float(g[2]) + 0.001, 0.012)
     R = rot(s.quaternion)
     return g, math.atan2(R[1, 0], R[0, 0])
+
+
+HEAD_DOWN_AXIS_Z = -0.1
+"""The held stick's axis (tail to head) should point at least this far down (sin of its pitch):
+the scripted strike tips it head-down by 0.15 rad, so the hand stays above what the head hits."""
+
+
+def head_up_cost(state: SceneState, goal: dict) -> float:
+    """How far the held stick points less head-down than :data:`HEAD_DOWN_AXIS_Z` (sin of the
+    pitch, 0 when head-down enough). A level or head-up stick brings its head down only with the
+    hand (and the stick's tail) at the height of what the head should hit, where the fingers
+    press the instrument or the table and every move is cut; tipping it head-down keeps them clear."""
+    s = state.objects[goal["stick"]]
+    return max(0.0, float(rot(s.quaternion)[2, 0]) - HEAD_DOWN_AXIS_Z)
