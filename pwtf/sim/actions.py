@@ -117,10 +117,12 @@ def _finger_target(action) -> float:
     return 0.0 if action[6] >= 0.5 else FINGER_OPEN
 
 
-def _check(tw, cfg: ActionConfig, static: set[int], lo_ok=None, hi_ok=None, q_start=None) -> str:
+def _check(tw, cfg: ActionConfig, static: set[int], lo_ok=None, hi_ok=None, q_start=None, press0=None) -> str:
     """'' or why the rollout stops: an arm link touching something, the hand pressing static
     scenery, a joint within ``joint_margin`` of a limit (``lo_ok``/``hi_ok``: the limits moved in
-    by the margin, precomputed by the caller). Names are looked up only when something is found."""
+    by the margin, precomputed by the caller). Names are looked up only when something is found.
+    ``press0``: static body -> the hand's force on it when the action started (see
+    :func:`hand_static_press`); only pressing ``hand_static_force`` harder than that truncates."""
     robot = tw.robot
     cid = tw.client
     body = robot.body
@@ -131,7 +133,11 @@ def _check(tw, cfg: ActionConfig, static: set[int], lo_ok=None, hi_ok=None, q_st
         link, force = c[3], c[9]
         if link in ARM_LINKS and force > cfg.contact_force:
             return f"arm_contact:{tw.lw.names().get(other, other)}"
-        if link in HAND_LINKS and other in static and force > cfg.hand_static_force:
+        if (
+            link in HAND_LINKS
+            and other in static
+            and force > cfg.hand_static_force + (press0.get(other, 0.0) if press0 else 0.0)
+        ):
             return f"hand_static:{tw.lw.names().get(other, other)}"
     if lo_ok is None:
         lo_ok = (robot.lower + cfg.joint_margin).tolist()
@@ -147,6 +153,17 @@ def _check(tw, cfg: ActionConfig, static: set[int], lo_ok=None, hi_ok=None, q_st
                 continue
             return f"joint_limit:{j}"
     return ""
+
+
+def hand_static_press(tw, static: set[int]) -> dict[int, float]:
+    """Static body -> the largest force of one hand/finger contact on it now. A state that ends
+    pressing (e.g. a truncated step) would otherwise truncate every later action at its first
+    check, even one that lifts away: a dead end, as a joint in its limit margin would be."""
+    out: dict[int, float] = {}
+    for c in p.getContactPoints(bodyA=tw.robot.body, physicsClientId=tw.client):
+        if c[3] in HAND_LINKS and c[2] in static:
+            out[c[2]] = max(out.get(c[2], 0.0), float(c[9]))
+    return out
 
 
 def static_bodies(tw) -> set[int]:
@@ -184,6 +201,7 @@ def execute(tw, state_id: int | None, action, cfg: ActionConfig | None = None, o
             physicsClientId=cid,
         )
     static = static_bodies(tw)
+    press0 = hand_static_press(tw, static)
     gains = [cfg.position_gain] * 7
     forces = robot.max_force.tolist()
     lo_ok = (robot.lower + cfg.joint_margin).tolist()
@@ -214,7 +232,7 @@ def execute(tw, state_id: int | None, action, cfg: ActionConfig | None = None, o
             on_step(k)
         traj.append(q + [finger, finger])
         if k % cfg.check_every == 0 or k == total:
-            reason = _check(tw, cfg, static, lo_ok, hi_ok, q_start)
+            reason = _check(tw, cfg, static, lo_ok, hi_ok, q_start, press0)
             if reason:
                 break
     t_step = time.perf_counter() - t1
