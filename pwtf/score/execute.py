@@ -6,8 +6,12 @@ to the arm as joint-angle commands, and grasps close until a force threshold. He
 * the ground-truth world (world.json: the true masses, frictions, damping, which the twin never
   saw) is rebuilt with the Franka at the **twin's** base pose and settled like the twin is;
 * every row of ``trajectory.json`` (240 Hz: 7 arm joint targets + 2 finger targets) becomes a
-  position-control target; fingers that close stop once their contact force reaches
-  :attr:`ScoreConfig.grasp_force` and then hold the object with that force;
+  position-control target; fingers that close are force-capped at :attr:`ScoreConfig.grasp_force`:
+  they stop once their contact force reaches it and then hold the object with that force (by
+  default the force the planner's rollouts close with, read from episode.json, so the twin and the
+  ground truth squeeze alike);
+* break-away joints (a plug in its socket) are watched: the plan step and simulation step at which
+  each one broke are recorded in both worlds (``broken``, ``twin_broken``);
 * after each plan step the task's criterion and progress are evaluated on the true state, and
   irreversible results are looked for (an object off the table or below its top).
 
@@ -63,15 +67,25 @@ class ScoreConfig:
     method: str = ""
     """Method name recorded in metrics.json ('' = the episode folder's name under
     data/episodes/<scene>/, else episode.json's method)."""
-    position_gain: float = 0.3
-    """Arm position-control gain (the planner's :attr:`pwtf.sim.actions.ActionConfig.position_gain`)."""
-    grasp_force: float = 20.0
-    """Force threshold (N) at which closing fingers stop and then hold, as the real gripper does."""
-    finger_force: float = 40.0
-    """Finger motor force (N) while the fingers move freely (and for the twin replay)."""
+    position_gain: float | None = None
+    """Arm position-control gain; None: the planner's (episode.json's ``config.action.position_gain``,
+    else :attr:`pwtf.sim.actions.ActionConfig.position_gain`), so the arm tracks as in the twin."""
+    grasp_force: float | None = None
+    """The gripper's grasp force (N): closing fingers are driven closed with their motor force capped
+    at it, so they stop once the contact force reaches it and keep squeezing with it, as the Franka
+    Hand's force-controlled grasp does. None: the force the planner's rollouts close with
+    (episode.json's ``config.action.finger_force``, else
+    :attr:`pwtf.sim.actions.ActionConfig.finger_force`): the twin and the replay then apply one
+    gripper law with one force, and a grasp that held in the twin is executed the same way (issue
+    8: closing at 40 N and then holding at 20 N squeezed half as hard as the twin did)."""
+    finger_force: float | None = None
+    """Finger motor force (N) while the fingers open (and for the twin replay); None: as
+    ``grasp_force``'s default."""
+    grasp_detect: float = 0.75
+    """A grasp is recorded (``grasps``) once both fingers press with this fraction of the grasp force."""
     grasp_squeeze_m: float = 0.001
-    """How far the fingers must be commanded open beyond their width at contact before a latched
-    grasp releases (smaller re-commands, e.g. rows that keep saying 'closed', keep holding)."""
+    """How far the fingers must be commanded open beyond their width at a recorded grasp before it
+    counts as released."""
     settle_steps: int = 0
     """Extra simulation steps holding the last targets after the trajectory ends."""
     success_when: Literal["any_step", "final"] = "any_step"
@@ -93,6 +107,11 @@ class ScoreConfig:
     """Fraction of the URDF velocity limits the commanded trajectory may use."""
     pose_tolerance_m: float = 0.05
     """world.json must place each twin object within this of the twin's pose (else another scene)."""
+    gt_twin_tolerance_m: float = 0.002
+    """A ground-truth twin (exported from world.json) must have every object within this of its
+    world.json position (else it is stale, exported from an older world)."""
+    gt_twin_tolerance_rad: float = 0.02
+    """... and within this of its world.json orientation."""
     twin_source: Literal["auto", "states", "replay"] = "auto"
     """Where the twin's states after each step come from: the planner's saved states, a replay of
     the trajectory in the twin, or 'auto' (states when all are present)."""
@@ -160,6 +179,11 @@ class StepRecord:
     iou: dict[str, float | None] = field(default_factory=dict)
     iou_mean: float | None = None
     irreversible: list[str] = field(default_factory=list)
+    broken: list[str] = field(default_factory=list)
+    """Break-away joints ('child/name', ground-truth names) broken in the ground-truth world after
+    this step."""
+    twin_broken: list[str] = field(default_factory=list)
+    """The same in the twin."""
 
 
 @dataclass
@@ -188,6 +212,13 @@ class ScoreResult:
     rows_executed: int = 0
     irreversible: list[str] = field(default_factory=list)
     grasps: list[dict] = field(default_factory=list)
+    gripper: dict[str, float] = field(default_factory=dict)
+    """The gripper law's forces (N) and the arm's gain the replay used."""
+    broken: dict[str, dict] = field(default_factory=dict)
+    """Break-away joints that broke in the ground-truth world: 'child/name' -> {'step': plan step,
+    'sim_step': simulation steps since the execution started, 'time_s'}."""
+    twin_broken: dict[str, dict] = field(default_factory=dict)
+    """The same in the twin ({'step'} only when its saved states are used)."""
     max_joint_speed: float = 0.0
     """Largest arm joint speed the trajectory commands, rad/s."""
     joint_speed: dict[str, Any] = field(default_factory=dict)
@@ -236,6 +267,9 @@ class ScoreResult:
             "rows_executed": self.rows_executed,
             "irreversible": list(self.irreversible),
             "grasps": list(self.grasps),
+            "gripper": dict(self.gripper),
+            "broken": dict(self.broken),
+            "twin_broken": dict(self.twin_broken),
             "max_joint_speed": self.max_joint_speed,
             "joint_speed": dict(self.joint_speed),
             "fidelity": {
@@ -344,12 +378,14 @@ def load_inputs(world_json, episode_dir, cfg: ScoreConfig) -> Inputs:
             "pass the ground truth of the scene the episode was planned for",
         )
     names = role_name_map(world, twin)
-    _check_layout(world, twin, names, cfg, world_json)
+    _check_layout(world, twin, names, cfg, world_json, twin_json)
     targets, plan_step, dt = _read_trajectory(episode_dir / "trajectory.json", episode)
     return Inputs(world_json, world, episode_dir, episode, twin_json, twin, targets, plan_step, dt, names)
 
 
-def _check_layout(world: World, twin: Twin, names: dict[str, str], cfg: ScoreConfig, world_json) -> None:
+def _check_layout(
+    world: World, twin: Twin, names: dict[str, str], cfg: ScoreConfig, world_json, twin_path=None
+) -> None:
     """The goal's objects must exist in both and sit where the twin has them."""
     from pwtf.twin.export_gt import SCENERY_ROLES
 
@@ -378,6 +414,43 @@ def _check_layout(world: World, twin: Twin, names: dict[str, str], cfg: ScoreCon
                 world_json,
                 "pass the ground truth of the scene the twin was built from",
             )
+    if twin.source == "ground_truth":
+        stale = stale_gt_twin(world, twin, names, cfg.gt_twin_tolerance_m, cfg.gt_twin_tolerance_rad)
+        if stale:
+            raise StageError(
+                STAGE,
+                f"the ground-truth twin was not exported from this world.json: {stale}",
+                twin_path,
+                "re-export it from the current world (dvc repro twin_gt@<scene>, or delete it and let "
+                "the suite export one), then re-plan: its episode was planned in a stale twin",
+            )
+
+
+def stale_gt_twin(world: World, twin: Twin, names: dict[str, str], tol_m: float, tol_rad: float) -> str:
+    """'' when every object of a ground-truth twin sits exactly where world.json has it, else the
+    worst mismatch. A ground-truth twin is exported from world.json, so any offset means it was
+    exported from another (an older) version of the world: planning in it is planning for objects
+    that are not there (issue 8: cucumber_basket_s0's twin had the cucumber 3 cm and 72 degrees off
+    after the scene was regenerated, and the plan grasped air in the ground-truth world)."""
+    from pwtf.twin.export_gt import SCENERY_ROLES
+
+    gt = {o.name: o for o in world.objects}
+    worst, out = 0.0, ""
+    for t in twin.objects:
+        o = gt.get(names.get(t.name, ""))
+        if o is None or t.role in SCENERY_ROLES:
+            continue
+        d = float(np.linalg.norm(np.subtract(t.pose.position, o.pose.position)))
+        dot = abs(float(np.dot(t.pose.quaternion, o.pose.quaternion)))
+        a = 2.0 * float(np.arccos(min(1.0, dot)))
+        score = max(d / tol_m, a / tol_rad)
+        if score > 1.0 and score > worst:
+            worst = score
+            out = (
+                f"'{o.name}' is {d * 1000:.1f} mm and {np.degrees(a):.1f} deg from its world.json pose "
+                f"(tolerance {tol_m * 1000:.1f} mm, {np.degrees(tol_rad):.1f} deg)"
+            )
+    return out
 
 
 def _read_trajectory(path: Path, episode: Episode) -> tuple[np.ndarray, np.ndarray, float]:
@@ -507,16 +580,53 @@ def time_scale(
 # ----------------------------------------------------------------------------- replay
 
 
+def planner_gripper(episode: Episode, cfg: ScoreConfig) -> ScoreConfig:
+    """``cfg`` with ``position_gain``, ``grasp_force`` and ``finger_force`` filled in where None: from
+    the planner's action config recorded in episode.json (``config.action``), else the defaults of
+    :class:`pwtf.sim.actions.ActionConfig`. The twin's rollouts drive the fingers with that force
+    and the arm with that gain; the replay does the same."""
+    import dataclasses
+
+    from pwtf.sim.actions import ActionConfig
+
+    action = (episode.config or {}).get("action") or {}
+    default = ActionConfig()
+    force = float(action.get("finger_force", default.finger_force))
+    gain = float(action.get("position_gain", default.position_gain))
+    return dataclasses.replace(
+        cfg,
+        position_gain=gain if cfg.position_gain is None else cfg.position_gain,
+        grasp_force=force if cfg.grasp_force is None else cfg.grasp_force,
+        finger_force=force if cfg.finger_force is None else cfg.finger_force,
+    )
+
+
 class Replayer:
-    """Feeds trajectory rows to a loaded world's Franka, one simulation step per row."""
+    """Feeds trajectory rows to a loaded world's Franka, one simulation step per row.
+
+    The arm: position control towards each row's joint targets. The fingers, ``force_stop=True``
+    (the ground-truth world, the real gripper): a closing command drives them towards the row's
+    target with the motor force capped at ``cfg.grasp_force``: they close until the contact force
+    reaches it, then keep squeezing with it (the Franka Hand's force-controlled grasp); opening
+    uses ``cfg.finger_force``. The moments both fingers press an object with ``grasp_detect`` x the
+    grasp force are recorded in :attr:`grasps`. ``force_stop=False`` (the twin replay): the
+    planner's law, every command with ``cfg.finger_force``. With the defaults
+    (:func:`planner_gripper`) both forces are the planner's and the two laws agree.
+    """
 
     def __init__(self, lw, cfg: ScoreConfig, force_stop: bool):
+        from pwtf.sim.actions import ActionConfig
         from pwtf.sim.robot import FINGERS
 
         self.lw, self.cfg, self.force_stop = lw, cfg, force_stop
+        default = ActionConfig()
+        self.gain = default.position_gain if cfg.position_gain is None else float(cfg.position_gain)
+        self.finger_force = default.finger_force if cfg.finger_force is None else float(cfg.finger_force)
+        self.grasp_force = self.finger_force if cfg.grasp_force is None else float(cfg.grasp_force)
         self.robot = lw.robot
         self.fingers = FINGERS
         self.latched: list[float] | None = None
+        """Finger positions at the recorded grasp that is still held (None: none held)."""
         self.grasps: list[dict] = []
         self.row = 0
         self.max_speed = np.zeros(N_ARM)
@@ -541,14 +651,6 @@ class Replayer:
                 physicsClientId=self.lw.client,
             )
 
-    def _hold_grasp(self) -> None:
-        """A latched grasp keeps squeezing with the grasp force, as the Franka Hand's force-controlled
-        grasp does: both fingers are driven towards closed with the motor force capped at
-        ``grasp_force``, so each saturates against the object and presses with that force. (Targets
-        at the contact width instead let each finger stop pressing once it reaches its target: the
-        grasp went slack and the object slipped out, issue 8.)"""
-        self._fingers([0.0] * len(self.fingers), self.cfg.grasp_force)
-
     def step(self, row: np.ndarray, step_index: int) -> None:
         cid, robot, cfg = self.lw.client, self.robot, self.cfg
         p.setJointMotorControlArray(
@@ -557,30 +659,25 @@ class Replayer:
             p.POSITION_CONTROL,
             targetPositions=row[:N_ARM].tolist(),
             forces=robot.max_force.tolist(),
-            positionGains=[cfg.position_gain] * N_ARM,
+            positionGains=[self.gain] * N_ARM,
             physicsClientId=cid,
         )
         want = row[N_ARM:]
         if not self.force_stop:
-            self._fingers(want, cfg.finger_force)
+            self._fingers(want, self.finger_force)
         else:
-            q = [p.getJointState(robot.body, f, physicsClientId=cid)[0] for f in self.fingers]
+            q = np.array([p.getJointState(robot.body, f, physicsClientId=cid)[0] for f in self.fingers])
+            closing = bool(np.all(want < q - 1e-4))
+            self._fingers(want, self.grasp_force if closing else self.finger_force)
             if self.latched is not None and np.any(want > np.asarray(self.latched) + cfg.grasp_squeeze_m):
                 self.latched = None  # an opening command releases the grasp
-            if self.latched is None:
-                closing = bool(np.all(want < np.asarray(q) - 1e-4))
+            if self.latched is None and closing:
                 fa, fb = self._finger_contact_force()
-                if closing and min(fa, fb) >= cfg.grasp_force:
-                    # The real gripper stops at the force threshold and holds with it.
-                    self.latched = list(q)
+                if min(fa, fb) >= cfg.grasp_detect * self.grasp_force:
+                    self.latched = q.tolist()
                     self.grasps.append(
-                        dict(row=self.row, step=step_index, width=float(sum(q)), force=float(min(fa, fb)))
+                        dict(row=self.row, step=step_index, width=float(q.sum()), force=float(min(fa, fb)))
                     )
-                    self._hold_grasp()
-                else:
-                    self._fingers(want, cfg.finger_force)
-            else:
-                self._hold_grasp()
         self.lw.step(1)
         self.row += 1
         v = [s[1] for s in p.getJointStates(robot.body, list(range(N_ARM)), physicsClientId=cid)]
@@ -609,6 +706,25 @@ def irreversible_results(state, world: World, margin: float) -> list[str]:
         elif abs(x - cx) > hx + margin or abs(y - cy) > hy + margin:
             out.append(f"irreversible: '{o.name}' was knocked off the table (at x = {x:.3f}, y = {y:.3f} m)")
     return out
+
+
+def broken_joints(lw, sync: bool) -> dict[str, int | None]:
+    """Break-away joints of a loaded world that are broken now: 'child/name' -> the simulation step
+    count at which a pull broke it (None when it is out for another reason, e.g. a restored state).
+    ``sync``: re-derive each joint from geometry first (after ``restoreState``, which does not
+    hold pybullet constraints: connected exactly when the child is seated)."""
+    out = {}
+    for key, b in lw.breakables.items():
+        if sync:
+            b.sync(lw.client)
+        if not b.connected:
+            out[key] = b.broke_at
+    return out
+
+
+def _rename_joint(key: str, names: dict[str, str]) -> str:
+    child, _, joint = key.partition("/")
+    return f"{names.get(child, child)}/{joint}"
 
 
 def moved_objects(start, now, tol: float) -> set[str]:
@@ -663,6 +779,7 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
     timings: dict[str, float] = {}
     inp = load_inputs(world_json, episode_dir, cfg)
     ep, world = inp.episode, inp.world
+    cfg = planner_gripper(ep, cfg)
     task = get_task(world.task)
     goal = world.goal
     steps_by_index = {s.index: s for s in ep.steps}
@@ -746,6 +863,7 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
             p.restoreState(stateId=tw.state_id, physicsClientId=tw.client)
         t_sim = t_render = 0.0
         gt_rows_done = 0
+        start_count, twin_start_count = lw.step_count, tw.lw.step_count
         if limits:
             result.reason = limits
         run_steps = [] if limits else [s.index for s in ep.steps]
@@ -781,6 +899,21 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
                 gt_state = capture(lw)
                 twin_state = rename_state(capture(tw.lw), inp.names)
                 plan_step = steps_by_index[k]
+                gt_now = broken_joints(lw, sync=False)
+                twin_now = {
+                    _rename_joint(key, inp.names): at
+                    for key, at in broken_joints(tw.lw, sync=source == "states").items()
+                }
+                for key, at in gt_now.items():
+                    if key not in result.broken:
+                        n = (at - start_count) if at is not None else lw.step_count - start_count
+                        result.broken[key] = dict(step=k, sim_step=int(n), time_s=round(n * inp.dt, 4))
+                for key, at in twin_now.items():
+                    if key not in result.twin_broken:
+                        result.twin_broken[key] = dict(step=k)
+                        if source == "replay" and at is not None:
+                            n = at - twin_start_count
+                            result.twin_broken[key].update(sim_step=int(n), time_s=round(n * inp.dt, 4))
                 rec = StepRecord(
                     step=k,
                     subtask=plan_step.subtask,
@@ -792,6 +925,8 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
                     twin_progress=float(task.progress(twin_state, goal)),
                     episode_success_in_twin=plan_step.success_in_twin,
                     irreversible=irreversible_results(gt_state, world, cfg.fall_margin_m),
+                    broken=sorted(gt_now),
+                    twin_broken=sorted(twin_now),
                 )
                 for msg in rec.irreversible:
                     if msg not in result.irreversible:
@@ -819,6 +954,11 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
         except Exception as exc:  # noqa: BLE001 - a trial that crashes is a recorded failure
             error = f"execution_error: {type(exc).__name__}: {exc}"
         result.grasps = gt_replay.grasps
+        result.gripper = {
+            "grasp_force": gt_replay.grasp_force,
+            "finger_force": gt_replay.finger_force,
+            "position_gain": gt_replay.gain,
+        }
         result.joint_speed = {
             "mode": cfg.joint_speed,
             "limits_rad_s": [round(float(v), 4) for v in vmax],

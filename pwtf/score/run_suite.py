@@ -218,8 +218,9 @@ def ground_truth(cfg, data_root: Path, suite_dir: Path) -> tuple[Path, Path, str
     scan_world = data_root / "scenes" / scene / "gt" / "world.json"
     if scan_world.is_file():
         twin = data_root / "twin_gt" / scene / "twin.json"
-        if twin.is_file():
+        if twin.is_file() and not _stale_gt_twin(scan_world, twin):
             return scan_world, twin, "scan"
+        # None yet, or exported from an older world.json (issue 8): the suite exports its own.
         folder = suite_dir / "worlds" / f"{scene}-scan-{_sha(scan_world)[:10]}"
         twin = folder / "twin_gt" / "twin.json"
         if not twin.is_file():
@@ -243,6 +244,21 @@ def ground_truth(cfg, data_root: Path, suite_dir: Path) -> tuple[Path, Path, str
         export_ground_truth_twin(tmp / "world" / "world.json", tmp / "twin_gt", scene, gt_cfg)
         tmp.rename(folder)
     return world, twin, "generated from the task registry (no scan)"
+
+
+def _stale_gt_twin(world_json: Path, twin_json: Path) -> str:
+    """'' when the ground-truth twin was exported from this world.json (every object at its pose)."""
+    from pwtf import schemas
+    from pwtf.plan.mpc import role_name_map
+    from pwtf.schemas import Twin, World
+    from pwtf.score.execute import ScoreConfig, stale_gt_twin
+
+    world = schemas.load(world_json, World, stage=STAGE)
+    twin = schemas.load(twin_json, Twin, stage=STAGE)
+    c = ScoreConfig()
+    return stale_gt_twin(
+        world, twin, role_name_map(world, twin), c.gt_twin_tolerance_m, c.gt_twin_tolerance_rad
+    )
 
 
 # ----------------------------------------------------------------------------- one trial

@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -98,6 +99,8 @@ def scripted_episode(
         success_in_twin=ok,
         critic_verdict=ok,
         wall_time_s=time.perf_counter() - t0,
+        # As the planner records it: the score stage replays with the same gripper force and gain.
+        config={"action": dataclasses.asdict(action_cfg or ActionConfig())},
     )
     schemas.save(out_dir / "episode.json", ep, stage="plan")
     write_json(
@@ -196,6 +199,54 @@ def cucumber_basket_policy(world) -> Policy:
             d = np.asarray(target) - ee
             dyaw = math.remainder(yaw - ee_yaw, 2 * math.pi)
             if np.linalg.norm(d) < 0.008 and abs(dyaw) < 0.03:
+                st["phase"] += 1
+                continue
+            a = np.zeros(7)
+            a[:3] = np.clip(d, -ACTION_SCALE[:3], ACTION_SCALE[:3])
+            a[5] = float(np.clip(dyaw, -ACTION_SCALE[5], ACTION_SCALE[5]))
+            a[6] = finger
+            return a.tolist()
+        return None
+
+    return policy
+
+
+def unplug_charger_policy(world) -> Policy:
+    """Scripted unplugging in 7-D actions: over the charger with the fingers across its narrow side,
+    down to its grip height, close, pull straight up 8 cm; None when done."""
+    import math
+
+    from pwtf.tasks.more_common import carry_yaws, yaw_of
+
+    goal = world.goal
+    st = {"phase": 0, "waited": False, "at": None}
+
+    def policy(tw, s: SceneState, k: int):
+        c = s.objects[goal["object"]]
+        ee = np.asarray(s.robot.ee_position)
+        ee_yaw = p.getEulerFromQuaternion(s.robot.ee_quaternion)[2]
+        if st["at"] is None:
+            yaw, _ = carry_yaws(yaw_of(c.quaternion), yaw_of(c.quaternion), world)
+            st["at"] = (c.position[0], c.position[1], c.position[2] + goal["grip_height"], yaw)
+        x, y, gz, yaw = st["at"]
+        phases = [
+            ((x, y, gz + 0.10), 0.0),
+            ((x, y, gz), 0.0),
+            (None, 1.0),
+            ((x, y, gz + 0.08), 1.0),
+        ]
+        while st["phase"] < len(phases):
+            target, finger = phases[st["phase"]]
+            if target is None:  # one action in place to close the fingers
+                if not st["waited"]:
+                    st["waited"] = True
+                    return [0.0] * 6 + [finger]
+                st["waited"] = False
+                st["phase"] += 1
+                continue
+            d = np.asarray(target) - ee
+            dyaw = math.remainder(yaw - ee_yaw, 2 * math.pi)
+            if np.linalg.norm(d) < 0.006 and abs(dyaw) < 0.03:
                 st["phase"] += 1
                 continue
             a = np.zeros(7)

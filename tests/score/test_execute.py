@@ -150,9 +150,13 @@ def test_config_rejects_unknown_keys():
         ScoreConfig.from_dict({"grasp_forse": 3})
 
 
+def _as_reconstruction(twin):
+    twin["source"] = "reconstruction"
+
+
 def test_twin_success_can_fail_in_the_world(spacebar_twin, episodes, tmp_path):
-    """The keyboard 3 cm off where the twin has it (a pose error within the scene-match tolerance):
-    pressed in the twin, not in the 'real' world."""
+    """The keyboard 3 cm off where a reconstructed twin has it (a pose error within the scene-match
+    tolerance): pressed in the twin, not in the 'real' world."""
     src = spacebar_twin[0].parent
     world_dir = tmp_path / "world"
     shutil.copytree(src, world_dir)
@@ -160,9 +164,44 @@ def test_twin_success_can_fail_in_the_world(spacebar_twin, episodes, tmp_path):
     kb = next(o for o in data["objects"] if o["name"] == "keyboard")
     kb["pose"]["position"][1] += 0.03
     (world_dir / "world.json").write_text(json.dumps(data))
-    r = execute_in_world(world_dir / "world.json", episodes["good"], ScoreConfig(fidelity=False, video=False))
+    ep = copy_episode(episodes["good"], tmp_path / "ep", edit_twin=_as_reconstruction)
+    r = execute_in_world(world_dir / "world.json", ep, ScoreConfig(fidelity=False, video=False))
     assert r.twin_success and not r.success
     assert r.reason.startswith("criterion_not_met") and "it held in the twin" in r.reason
+
+
+def test_stale_ground_truth_twin_is_a_clear_error(spacebar_twin, episodes, tmp_path):
+    """Issue 8 (cucumber_basket_s0): a ground-truth twin exported from an older world.json (its
+    object 1 cm or 20 degrees away from the world's) is refused, not planned and scored as if it
+    were the world's twin."""
+    import numpy as np
+    import pybullet as p
+
+    def shift(twin):
+        kb = next(o for o in twin["objects"] if o["name"] == "keyboard")
+        kb["pose"]["position"][0] += 0.01
+
+    ep = copy_episode(episodes["good"], tmp_path / "ep", edit_twin=shift)
+    with pytest.raises(
+        StageError, match="ground-truth twin was not exported from this world.json: 'keyboard' is 10.0 mm"
+    ):
+        execute_in_world(spacebar_twin[0], ep, ScoreConfig(**FAST))
+
+    def turn(twin):
+        kb = next(o for o in twin["objects"] if o["name"] == "keyboard")
+        q = np.asarray(kb["pose"]["quaternion"], float)
+        _, kb["pose"]["quaternion"] = p.multiplyTransforms(
+            [0, 0, 0], p.getQuaternionFromEuler([0, 0, np.radians(20)]), [0, 0, 0], q.tolist()
+        )
+
+    ep = copy_episode(episodes["good"], tmp_path / "ep2", edit_twin=turn)
+    with pytest.raises(StageError, match="'keyboard' is 0.0 mm and 20.0 deg"):
+        execute_in_world(spacebar_twin[0], ep, ScoreConfig(**FAST))
+    # The same offset in a reconstructed twin is reconstruction error, judged as a trial.
+    ep = copy_episode(
+        episodes["good"], tmp_path / "ep3", edit_twin=lambda t: (shift(t), _as_reconstruction(t))
+    )
+    assert execute_in_world(spacebar_twin[0], ep, ScoreConfig(**FAST)).steps
 
 
 def test_closing_fingers_stop_at_the_force_threshold(tmp_path_factory):
@@ -194,7 +233,8 @@ def test_closing_fingers_stop_at_the_force_threshold(tmp_path_factory):
             rep.step(np.r_[q, FINGER_OPEN, FINGER_OPEN], 0)
         for _ in range(120):
             rep.step(np.r_[q, 0.0, 0.0], 1)
-        assert len(rep.grasps) == 1 and rep.grasps[0]["force"] >= 15.0
+        assert len(rep.grasps) == 1 and rep.grasps[0]["force"] >= cfg.grasp_detect * 15.0
+        assert max(rep._finger_contact_force()) < 1.2 * 15.0  # capped at the grasp force
         assert 0.02 < rep.grasps[0]["width"] < 0.05  # stopped on the cucumber, not closed
         q_up = lw.robot.ik((c.position[0], c.position[1], z + 0.1), quat, q_start=q)
         for s in np.linspace(0, 1, 240):
@@ -297,6 +337,6 @@ def test_scripted_pick_and_place_in_world(tmp_path_factory, tmp_path):
     cfg = ScoreConfig(twin_json=str(twin_json), video=False, preview_size=0, fidelity_size=64)
     r = execute_in_world(world_json, tmp_path / "ep", cfg)
     assert r.success and r.twin_success, r.reason
-    assert len(r.grasps) == 1 and r.grasps[0]["force"] >= cfg.grasp_force
+    assert len(r.grasps) == 1 and r.grasps[0]["force"] >= cfg.grasp_detect * r.gripper["grasp_force"]
     ious = [s.iou["cucumber"] for s in r.steps if s.iou.get("cucumber") is not None]
     assert ious[0] > 0.95 and min(ious) < 0.99

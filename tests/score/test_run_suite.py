@@ -168,3 +168,39 @@ def test_rescore_rejudges_kept_episodes_without_replanning(suite, tmp_path):
         rec = json.loads((Path(o.folder) / "trial.json").read_text())
         assert rec["rescored"]["previous"]["success"] == rec["success"]
         assert len(rec["rescored"]["code_sha256"]) == 64
+
+
+def test_stale_ground_truth_twin_is_exported_again(tmp_path_factory, tmp_path):
+    """Issue 8 (cucumber_basket_s0): data/twin_gt/<S> exported before the scene's world.json was
+    regenerated held the cucumber 3 cm and 72 degrees off; the suite planned in it. A ground-truth
+    twin that does not match world.json is replaced by one the suite exports from it."""
+    import shutil
+
+    from omegaconf import OmegaConf
+
+    from pwtf.score.run_suite import ground_truth
+    from pwtf.twin.fixtures import cached_gt_twin
+
+    world_json, twin_json = cached_gt_twin("press_spacebar", 0, tmp_path_factory)
+    data = tmp_path / "data"
+    shutil.copytree(world_json.parent, data / "scenes" / SCENE / "gt")
+    shutil.copytree(twin_json.parent, data / "twin_gt" / SCENE)
+    cfg = OmegaConf.create({"scene": {"name": SCENE}, "twin": {"gt": {}}})
+    world, twin, source = ground_truth(cfg, data, tmp_path / "suite")
+    assert (world, twin, source) == (
+        data / "scenes" / SCENE / "gt" / "world.json",
+        data / "twin_gt" / SCENE / "twin.json",
+        "scan",
+    )
+    stale = json.loads(twin.read_text())
+    kb = next(o for o in stale["objects"] if o["name"] == "keyboard")
+    kb["pose"]["position"][1] += 0.03
+    twin.write_text(json.dumps(stale))
+    world, fresh, source = ground_truth(cfg, data, tmp_path / "suite")
+    assert (
+        source == "scan (twin exported by the suite)"
+        and fresh.parent.parent.parent == tmp_path / "suite" / "worlds"
+    )
+    kb_fresh = next(o for o in json.loads(fresh.read_text())["objects"] if o["name"] == "keyboard")
+    kb_world = next(o for o in json.loads(world.read_text())["objects"] if o["name"] == "keyboard")
+    assert kb_fresh["pose"]["position"] == pytest.approx(kb_world["pose"]["position"], abs=1e-6)
