@@ -1,8 +1,9 @@
 # @package _global_
 # What the user says about clean_up_s0's objects (pwtf/segment/scene_objects.py): the task's
-# objects by name, which stay put, and one click on each (a table-frame point, metres) that
-# names the nearest segmented candidate when the naming critic declines. Written from the
-# synthetic layout by `python -m pwtf.segment.scene_objects` (a stand-in for a user's clicks).
+# objects by name, which stay put, what they are made of, which parts move on a joint, and one
+# click on each (a table-frame point, metres) that names the nearest segmented candidate when the
+# naming critic declines. Written from the synthetic layout by
+# `python -m pwtf.segment.scene_objects` (a stand-in for a user's clicks).
 segment:
   movable:
   - sponge
@@ -17,3 +18,10 @@ segment:
     - 0.568
     - 0.1427
     - 0.0003
+twin:
+  build:
+    materials:
+      sponge: foam
+  gt:
+    materials:
+      sponge: foam

@@ -8,8 +8,9 @@ What is copied and what is not:
   robot spec.
 * **not copied**: the per-seed physical parameters of world.json. A reconstruction cannot measure
   them either, so the twin estimates them the same way a reconstruction would: mass = volume of
-  the object's watertight surface mesh x :attr:`GtTwinConfig.density` (convex hull when the mesh is
-  not watertight, the collision AABB when there is no mesh), friction = :attr:`GtTwinConfig.friction`.
+  the object's watertight surface mesh x its density (the user's ``materials`` / ``densities``
+  entry, see :mod:`pwtf.twin.materials`, else :attr:`GtTwinConfig.density`; convex hull when the
+  mesh is not watertight, the collision AABB when there is no mesh), friction = :attr:`GtTwinConfig.friction`.
 
 Four standard views (front, left, right, top) look at the workspace centre from a sphere of radius
 ``view_radius_factor`` x the scene radius (see :func:`standard_views`).
@@ -19,7 +20,7 @@ from __future__ import annotations
 
 import math
 import shutil
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +44,10 @@ class GtTwinConfig:
     """Lateral friction of every object (the paper's twin uses 0.9 dynamic friction)."""
     min_mass: float = 0.01
     """Floor on estimated masses, kg (thin meshes have tiny volumes)."""
+    materials: dict[str, str] = field(default_factory=dict)
+    """User-supplied object name -> material (pwtf.twin.materials.MATERIALS) replacing ``density``."""
+    densities: dict[str, float] = field(default_factory=dict)
+    """User-supplied object name -> bulk density, kg/m^3 (wins over ``materials``)."""
     view_size: int = 256
     """Width and height of the standard views, pixels."""
     view_fov_deg: float = 60.0
@@ -96,7 +101,13 @@ def estimate_mass(obj: WorldObject, world_dir: Path, cfg: GtTwinConfig) -> float
     volume = mesh_volume(world_dir / obj.mesh) if obj.mesh else None
     if volume is None:
         volume = _urdf_aabb_volume(world_dir / obj.urdf)
-    return max(cfg.min_mass, volume * cfg.density)
+    from pwtf.twin.materials import density_of
+
+    try:
+        density = density_of(obj.name, cfg.density, cfg.materials, cfg.densities)[0]
+    except ValueError as exc:
+        raise StageError("twin", str(exc), None, "fix twin.gt.materials / twin.gt.densities") from exc
+    return max(cfg.min_mass, volume * density)
 
 
 def scene_extent(world: World) -> tuple[np.ndarray, float]:

@@ -11,8 +11,9 @@ Per object (from :func:`pwtf.segment.segment`):
   (a basket's interior). Its voxel boundary, lightly smoothed, is the closed mesh.
 * **collision** — convex decomposition of the closed mesh (``coacd`` when installed, else
   pybullet's V-HACD with a relaxed concavity; ``hull`` = one convex hull).
-* **physics** — mass = solid volume x :attr:`ReconstructConfig.density`; friction from the config
-  (never read from any ground truth).
+* **physics** — mass = solid volume x the object's density: the user's ``materials`` /
+  ``densities`` entry for it (:mod:`pwtf.twin.materials`), else :attr:`ReconstructConfig.density`;
+  friction from the config (never read from any ground truth).
 * **frame** — the URDF base frame sits at the solid's centre of mass, axes along the table frame;
   the object starts ``clearance_m`` above the table and settles at load.
 * **Gaussians** — a Gaussian belongs to the object whose closed mesh is nearest, if that distance is
@@ -35,6 +36,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 import trimesh
@@ -55,6 +57,57 @@ STAGE = "twin"
 
 
 @dataclass
+class JointRegion:
+    """A part of an object that moves on a joint (a key, a button, a lid), **user-supplied**:
+    conf/objects/<scene>.yaml ``twin.build.joints.<joint name>``. The twin cuts the part out of
+    the object's solid (the voxels over its footprint, ``thickness`` deep below its top) and builds
+    it as a child link on this joint, with a spring towards ``rest`` like the ground-truth twin's
+    joints (pwtf.synth.world's springs); the planner and the task read ``<object>/<joint name>``.
+
+    Lengths in metres, angles in radians, the table frame throughout (the twin's object frames
+    are aligned with it)."""
+
+    object: str = ""
+    """The object (a named target or movable object) the part belongs to."""
+    link: str = "part"
+    """Name of the part's link (also listed in the object's ``links``)."""
+    point: list[float] = field(default_factory=list)
+    """A click on the part (table frame): the centre of its footprint."""
+    size: list[float] = field(default_factory=lambda: [0.1, 0.02])
+    """Footprint: length along ``yaw_deg`` (or the object's long axis), width across it."""
+    yaw_deg: Optional[float] = None  # noqa: UP045 - OmegaConf needs typing.Optional
+    """Direction of the footprint's length in the table plane; None: the object's long axis."""
+    thickness: float = 0.008
+    """How deep the part reaches below its top surface."""
+    type: str = "prismatic"
+    """'prismatic' or 'revolute'."""
+    axis: list[float] = field(default_factory=lambda: [0.0, 0.0, 1.0])
+    """Prismatic: direction of positive motion; revolute: the hinge axis."""
+    origin: list[float] = field(default_factory=list)
+    """Revolute: a point on the hinge axis (empty: the part's centre of mass)."""
+    lower: float = -0.004
+    """Lower joint limit (prismatic along +z: -travel, the part pressed down)."""
+    upper: float = 0.0
+    """Upper joint limit."""
+    stiffness: float = 200.0
+    """Spring towards ``rest`` (N/m or N m/rad); 0: a free joint."""
+    damping: float = 1.0
+    """Spring damping (N s/m or N m s/rad)."""
+    rest: float = 0.0
+    """Spring rest position (above ``upper``: a preloaded key)."""
+
+    def validate(self, name: str) -> None:
+        if not self.object:
+            raise ValueError(f"twin joint '{name}': name the object it belongs to (object: ...)")
+        if len(self.point) != 3 or len(self.size) != 2 or min(self.size) <= 0:
+            raise ValueError(f"twin joint '{name}': point needs x, y, z and size a positive length, width")
+        if self.type not in ("prismatic", "revolute"):
+            raise ValueError(f"twin joint '{name}': type must be prismatic or revolute, got {self.type!r}")
+        if self.lower > self.upper or self.thickness <= 0 or np.linalg.norm(self.axis) == 0:
+            raise ValueError(f"twin joint '{name}': needs lower <= upper, thickness > 0, a non-zero axis")
+
+
+@dataclass
 class TwinBuildConfig:
     """How the twin is built from the segmented scene mesh (conf key ``twin.build``). Metres."""
 
@@ -64,7 +117,13 @@ class TwinBuildConfig:
     """Taubin smoothing passes (shrink + inflate) over the voxel boundary of each solid (0 keeps
     the voxel steps); see :func:`taubin_smooth`."""
     density: float = 900.0
-    """kg/m^3: mass = solid volume x density (the ground-truth twin uses the same guess)."""
+    """kg/m^3: mass = solid volume x density for objects the user names no material or density
+    for (the ground-truth twin uses the same guess)."""
+    materials: dict[str, str] = field(default_factory=dict)
+    """User-supplied: object name -> material (:data:`pwtf.twin.materials.MATERIALS`, e.g. foam,
+    wood), whose bulk density replaces ``density`` for that object (conf/objects/<scene>.yaml)."""
+    densities: dict[str, float] = field(default_factory=dict)
+    """User-supplied: object name -> bulk density, kg/m^3 (wins over ``materials``)."""
     min_mass: float = 0.01
     """Floor on estimated masses, kg."""
     friction: float = 0.9
@@ -97,6 +156,9 @@ class TwinBuildConfig:
     robot takes precedence)."""
     robot_yaw_deg: float = 90.0
     """Franka base yaw for the same case."""
+    joints: dict[str, JointRegion] = field(default_factory=dict)
+    """User-supplied joints where known: joint name -> :class:`JointRegion` (the part of an object
+    that moves: the spacebar of a keyboard). Empty: every object is one rigid body."""
     static: list[str] = field(default_factory=list)
     """Named objects that stay put (a drum, a power strip, a keyboard on the desk): static bodies
     in the twin (mass 0). The rest are movable rigid bodies."""
@@ -108,6 +170,17 @@ class TwinBuildConfig:
             raise ValueError("twin voxel_m and density must be positive")
         if self.decomposition not in ("auto", "coacd", "vhacd", "hull"):
             raise ValueError(f"unknown decomposition {self.decomposition!r} (auto, coacd, vhacd, hull)")
+        from pwtf.twin.materials import validate
+
+        validate(self.materials, self.densities)
+        for name, jr in self.joints.items():
+            jr.validate(name)
+
+    def density_of(self, name: str) -> tuple[float, str]:
+        """(kg/m^3, source) of object ``name``: the user's density, material, else ``density``."""
+        from pwtf.twin.materials import density_of
+
+        return density_of(name, self.density, self.materials, self.densities)
 
 
 @dataclass
@@ -217,13 +290,19 @@ def solid_from_surface(surface: trimesh.Trimesh, plane: Plane, voxel: float, smo
     if n > 1:
         occ = lab == (np.bincount(lab.ravel())[1:].argmax() + 1)
     occ = ndimage.binary_fill_holes(occ)
+    return Solid(occ, lo, voxel, T, solid_mesh(occ, lo, voxel, T, smooth))
+
+
+def solid_mesh(occ: np.ndarray, lo: np.ndarray, voxel: float, T: np.ndarray, smooth: int) -> trimesh.Trimesh:
+    """The voxel boundary of ``occ`` (plane frame, grid origin ``lo``), Taubin-smoothed with the
+    vertices on the table plane pinned, in the table frame."""
     corners, tris = voxel_surface(occ)
     local = lo + corners * voxel
     mesh = trimesh.Trimesh(local @ T[:3, :3].T + T[:3, 3], tris, process=False)
     if smooth > 0 and len(tris):
         smoothed = taubin_smooth(local, tris, pinned=corners[:, 2] == 0, iterations=smooth)
         mesh.vertices = smoothed @ T[:3, :3].T + T[:3, 3]  # the bottom stays on the table
-    return Solid(occ, lo, voxel, T, mesh)
+    return mesh
 
 
 def taubin_smooth(
@@ -351,7 +430,35 @@ def _f(v) -> str:
     return " ".join(f"{float(x):.6g}" for x in v)
 
 
-def object_urdf(name: str, mass: float, inertia: np.ndarray, rgba) -> str:
+def object_urdf(name: str, mass: float, inertia: np.ndarray, rgba, children=()) -> str:
+    """One base link (visual.obj, collision.obj); ``children`` (from :func:`part_link`) each a link
+    on its joint, frames aligned with the base's."""
+    links, joints = [], []
+    for ch in children:
+        link, i = ch["link"], ch["inertia"]
+        links.append(f"""  <link name="{link}">
+    <inertial>
+      <origin xyz="{_f(ch["com_in_link"])}" rpy="0 0 0"/>
+      <mass value="{ch["mass"]:.6g}"/>
+      <inertia ixx="{i[0]:.6g}" ixy="0" ixz="0" iyy="{i[1]:.6g}" iyz="0" izz="{i[2]:.6g}"/>
+    </inertial>
+    <visual>
+      <geometry><mesh filename="{link}_visual.obj" scale="1 1 1"/></geometry>
+      <material name="{link}_colour"><color rgba="{_f(ch["rgba"])}"/></material>
+    </visual>
+    <collision>
+      <geometry><mesh filename="{link}_collision.obj" scale="1 1 1"/></geometry>
+    </collision>
+  </link>
+""")
+        joints.append(f"""  <joint name="{ch["joint"]}" type="{ch["type"]}">
+    <parent link="{name}"/>
+    <child link="{link}"/>
+    <origin xyz="{_f(ch["xyz"])}" rpy="0 0 0"/>
+    <axis xyz="{_f(ch["axis"])}"/>
+    <limit lower="{ch["lower"]:.6g}" upper="{ch["upper"]:.6g}" effort="50" velocity="1"/>
+  </joint>
+""")
     return f"""<?xml version="1.0"?>
 <robot name="{name}">
   <link name="{name}">
@@ -368,8 +475,113 @@ def object_urdf(name: str, mass: float, inertia: np.ndarray, rgba) -> str:
       <geometry><mesh filename="collision.obj" scale="1 1 1"/></geometry>
     </collision>
   </link>
-</robot>
+{"".join(links)}{"".join(joints)}</robot>
 """
+
+
+def voxel_inertia(solid: Solid, com: np.ndarray, mass: float) -> np.ndarray:
+    """Principal-axis-free diagonal inertia (table-frame axes) of a voxel solid about ``com``."""
+    cells = solid.centres_world() - com
+    return (
+        mass
+        * np.array(
+            [
+                (cells[:, 1] ** 2 + cells[:, 2] ** 2).mean(),
+                (cells[:, 0] ** 2 + cells[:, 2] ** 2).mean(),
+                (cells[:, 0] ** 2 + cells[:, 1] ** 2).mean(),
+            ]
+        )
+        + mass * solid.voxel**2 / 6
+    )
+
+
+def split_parts(solid: Solid, parts, plane: Plane, name: str, smooth: int = 5) -> tuple[Solid, list]:
+    """Cut each user-declared part (:class:`JointRegion`) out of ``solid``.
+
+    A part is the solid's voxels over its footprint (the rectangle ``size`` around ``point``, along
+    ``yaw_deg`` or the solid's long axis) within ``thickness`` of the footprint's top surface (the
+    median top of its voxel columns). The body loses those voxels, plus a one-voxel margin around
+    the footprint and, under a prismatic part, the depth the part travels along the table normal
+    (so the part can move). Returns (the body's solid, [(joint name, JointRegion, part solid)])."""
+    occ = solid.occupancy.copy()
+    v, lo, T = solid.voxel, solid.origin, solid.to_world
+    Rinv = T[:3, :3].T
+    nx, ny, nz = occ.shape
+    X, Y = np.meshgrid(lo[0] + (np.arange(nx) + 0.5) * v, lo[1] + (np.arange(ny) + 0.5) * v, indexing="ij")
+    zc = lo[2] + (np.arange(nz) + 0.5) * v
+    cols = occ.any(2)
+    xy = np.stack([X[cols], Y[cols]], 1)
+    out = []
+    for jname, jr in parts:
+        click = Rinv @ (np.asarray(jr.point, float) - T[:3, 3])
+        if jr.yaw_deg is None:
+            ev, evec = np.linalg.eigh(np.cov((xy - xy.mean(0)).T))
+            u = evec[:, -1]
+        else:
+            y = math.radians(jr.yaw_deg)
+            u = (Rinv @ np.array([math.cos(y), math.sin(y), 0.0]))[:2]
+        u = u / np.linalg.norm(u)
+        w = np.array([-u[1], u[0]])
+        s = (X - click[0]) * u[0] + (Y - click[1]) * u[1]
+        t = (X - click[0]) * w[0] + (Y - click[1]) * w[1]
+        half = np.asarray(jr.size, float) / 2
+        foot = (np.abs(s) <= half[0]) & (np.abs(t) <= half[1])
+        col = occ & foot[:, :, None]
+        has = col.any(2)
+        if not has.any():
+            raise StageError(
+                STAGE,
+                f"joint '{jname}': no part of '{name}' under its footprint around {list(jr.point)}",
+                None,
+                "check twin.build.joints: point (table frame) and size must cover the part",
+            )
+        top_idx = nz - 1 - np.argmax(col[:, :, ::-1], axis=2)
+        top = float(np.median(lo[2] + (top_idx[has] + 1) * v))
+        part = col & (zc > top - jr.thickness)[None, None, :]
+        axis = np.asarray(jr.axis, float) / np.linalg.norm(jr.axis)
+        travel = (
+            max(abs(jr.lower), abs(jr.upper)) * abs(float(axis @ plane.normal))
+            if jr.type == "prismatic"
+            else 0.0
+        )
+        grown = (np.abs(s) <= half[0] + v) & (np.abs(t) <= half[1] + v)
+        cut = occ & grown[:, :, None] & (zc > top - jr.thickness - travel)[None, None, :]
+        if not part.any() or cut.sum() >= occ.sum():
+            raise StageError(
+                STAGE,
+                f"joint '{jname}': its part would take all of '{name}' (or nothing)",
+                None,
+                "check twin.build.joints: size and thickness",
+            )
+        occ &= ~cut
+        out.append((jname, jr, Solid(part, lo, v, T, solid_mesh(part, lo, v, T, 0))))
+    body = Solid(occ, lo, v, T, solid_mesh(occ, lo, v, T, smooth))
+    return body, out
+
+
+def part_link(jname: str, jr: JointRegion, part: Solid, base_com, density, d: Path, rgba, min_mass) -> dict:
+    """Write a part's visual and collision (one convex hull) into ``d``; its URDF link and joint."""
+    pcom = part.centroid
+    origin = np.asarray(jr.origin, float) if (jr.type == "revolute" and len(jr.origin) == 3) else pcom
+    mesh = part.mesh.copy()
+    mesh.apply_translation(-origin)
+    mesh.export(d / f"{jr.link}_visual.obj")
+    write_hulls(d / f"{jr.link}_collision.obj", [mesh.convex_hull])
+    mass = max(min_mass, part.volume * density)
+    return {
+        "joint": jname,
+        "link": jr.link,
+        "type": jr.type,
+        "xyz": origin - base_com,
+        "axis": np.asarray(jr.axis, float) / np.linalg.norm(jr.axis),
+        "lower": jr.lower,
+        "upper": jr.upper,
+        "mass": mass,
+        "volume": part.volume,
+        "inertia": voxel_inertia(part, pcom, mass),
+        "com_in_link": pcom - origin,
+        "rgba": rgba,
+    }
 
 
 def background_urdf(box_center, box_half, rpy, has_mesh: bool, rgba) -> str:
@@ -480,6 +692,9 @@ class BuiltObject:
     pose: Pose
     surface: trimesh.Trimesh | None = None
     """The mesh Gaussians are anchored to (the closed mesh, or the flat patch), table frame."""
+    joints: list = field(default_factory=list)
+    """schemas.Joint of the user-declared moving parts (:class:`JointRegion`)."""
+    links: dict = field(default_factory=dict)
 
     @property
     def flat(self) -> bool:
@@ -572,42 +787,71 @@ def build_twin(
                 None,
                 "check the segmentation picture; the object may be flat or barely seen",
             )
-        com = solid.centroid
+        density, density_source = cfg.density_of(c.name)
+        parts = [(n, jr) for n, jr in cfg.joints.items() if jr.object == c.name]
+        body, split = solid, []
+        if parts:
+            body, split = split_parts(solid, parts, seg.plane, c.name, cfg.smooth_iterations)
+        com = body.centroid
         d = out_dir / "objects" / slug(c.name)
         d.mkdir(parents=True)
-        local = solid.mesh.copy()
+        local = body.mesh.copy()
         local.apply_translation(-com)
         local.export(d / "visual.obj")
         surface.export(d / "surface.ply")
         method, hulls = decompose(d / "visual.obj", d / "collision.obj", cfg)
-        mass = max(cfg.min_mass, solid.volume * cfg.density)
-        cells = solid.centres_world() - com
-        inertia = (
-            mass
-            * np.array(
-                [
-                    (cells[:, 1] ** 2 + cells[:, 2] ** 2).mean(),
-                    (cells[:, 0] ** 2 + cells[:, 2] ** 2).mean(),
-                    (cells[:, 0] ** 2 + cells[:, 1] ** 2).mean(),
-                ]
+        mass = max(cfg.min_mass, body.volume * density)
+        inertia = voxel_inertia(body, com, mass)
+        children, joints, links, hv_parts = [], [], {}, []
+        for jname, jr, part in split:
+            child = part_link(jname, jr, part, com, density, d, _rgba(surface), cfg.min_mass)
+            children.append(child)
+            hv_parts.append(obj_vertices(d / f"{jr.link}_collision.obj") + com + child["xyz"])
+            joints.append(
+                schemas.Joint(
+                    name=jname,
+                    type=jr.type,
+                    axis=[float(x) for x in child["axis"]],
+                    lower=float(jr.lower),
+                    upper=float(jr.upper),
+                    stiffness=float(jr.stiffness),
+                    damping=float(jr.damping),
+                    rest=float(jr.rest),
+                    link=jr.link,
+                )
             )
-            + mass * solid.voxel**2 / 6
+            links[jr.link] = jr.link
+        (d / f"{slug(c.name)}.urdf").write_text(
+            object_urdf(slug(c.name), mass, inertia, _rgba(surface), children)
         )
-        (d / f"{slug(c.name)}.urdf").write_text(object_urdf(slug(c.name), mass, inertia, _rgba(surface)))
-        hv = obj_vertices(d / "collision.obj") + com
+        hv = np.concatenate([obj_vertices(d / "collision.obj") + com, *hv_parts])
         lift = max(0.0, cfg.clearance_m - float(seg.plane.height(hv).min())) if len(hv) else cfg.clearance_m
         pose = Pose([float(x) for x in com + lift * seg.plane.normal], [0.0, 0.0, 0.0, 1.0])
-        built.append(BuiltObject(c.name, c.role, solid, com, mass, hulls, method, pose, solid.mesh))
+        built.append(
+            BuiltObject(c.name, c.role, solid, com, mass, hulls, method, pose, solid.mesh, joints, links)
+        )
         object_meshes.append(solid.mesh)
         stats["objects"][c.name] = {
             "com": com.tolist(),
             "volume_m3": solid.volume,
             "mass_kg": mass,
+            "density_kg_m3": density,
+            "density_from": density_source,
             "hulls": hulls,
             "decomposition": method,
             "lift_m": lift,
             "time_s": time.perf_counter() - t0,
         }
+        if children:
+            stats["objects"][c.name]["parts"] = {
+                ch["joint"]: {
+                    "link": ch["link"],
+                    "volume_m3": ch["volume"],
+                    "mass_kg": ch["mass"],
+                    "origin": (com + ch["xyz"]).tolist(),
+                }
+                for ch in children
+            }
     # Background: patched mesh as visual; a table box plus the parts above the table as collision.
     bg = seg.background_mesh(cfg.segment)
     bdir = out_dir / "background"
@@ -666,6 +910,8 @@ def build_twin(
             mass=b.mass if b.name not in cfg.static else 0.0,
             lateral_friction=cfg.friction,
             gaussians=gaussian_paths.get(b.name, ""),
+            joints=list(b.joints),
+            links=dict(b.links),
         )
         for b in built
     ]

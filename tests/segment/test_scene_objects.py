@@ -31,3 +31,13 @@ def test_the_names_reach_the_segment_stage_and_static_targets_the_twin():
     assert seg["movable"] == ["drum_stick"] and seg["targets"] == ["drum"] and "drum" in seg["points"]
     assert stage_params(cfg, "twin")["twin"]["build"]["static"] == ["drum"]
     assert compose("kermit_capture", "ci").segment.movable == []  # a capture names its own
+
+
+def test_materials_reach_both_twins_and_the_spacebar_joint_the_reconstruction():
+    cfg = compose("play_drum_s2", "ci")
+    assert stage_params(cfg, "twin")["twin"]["build"]["materials"] == {"drum_stick": "wood"}
+    assert stage_params(cfg, "twin_gt")["twin"]["gt"]["materials"] == {"drum_stick": "wood"}
+    joints = stage_params(compose("press_spacebar_s1", "ci"), "twin")["twin"]["build"]["joints"]
+    key = joints["spacebar_joint"]
+    assert key["object"] == "keyboard" and key["link"] == "spacebar" and key["type"] == "prismatic"
+    assert len(key["point"]) == 3 and 0.02 < key["point"][2] < 0.05  # on the key's top
