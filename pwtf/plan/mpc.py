@@ -188,6 +188,18 @@ def oracle_score_fn(task, goal: dict, names: Mapping[str, str] | None = None) ->
     return score
 
 
+def oracle_stage_fn(task, goal: dict, names: Mapping[str, str] | None = None) -> Callable[[Any], int]:
+    """outcome (dict or :class:`RolloutResult`) -> index of the task's current subtask
+    (:meth:`pwtf.tasks.base.Task.current_subtask`), for the oracle's ``current_subtask``."""
+    names = dict(names or {})
+
+    def stage(outcome) -> int:
+        state = outcome.state if isinstance(outcome, RolloutResult) else state_from_outcome(outcome)
+        return int(task.current_subtask(rename_state(state, names), goal))
+
+    return stage
+
+
 # ----------------------------------------------------------------------------- the loop
 
 
@@ -385,7 +397,8 @@ def run_episode(
             timings["context_render"] = time.perf_counter() - t0
             t0 = time.perf_counter()
             if cfg.use_subtasks and len(subtasks) > 1:
-                st = critic.current_subtask(instruction, subtasks, list(ctx.values()))
+                now = capture(tw.lw).to_dict() if critic.critic_name == "oracle" else None
+                st = critic.current_subtask(instruction, subtasks, list(ctx.values()), outcome=now)
                 requests += [st.request_hash] if st.request_hash else []
                 subtask = subtasks[min(max(st.index, 0), len(subtasks) - 1)]
             else:
@@ -562,6 +575,8 @@ def plan(
     task = get_task(world.task)
     names = role_name_map(world, twin)
     critic = make_critic(critic_cfg, score_fn=oracle_score_fn(task, world.goal, names))
+    if hasattr(critic, "set_stages"):  # the oracle's subtasks: the task's progress stages
+        critic.set_stages(task.subtasks(world.goal), oracle_stage_fn(task, world.goal, names))
     cfg = cfg or MpcConfig()
     render_fn = render_fn or make_render_fn(cfg.renderer)
     return run_episode(

@@ -41,6 +41,25 @@ class Task:
         """Dense score in [0, 1]; 1 when the goal is reached."""
         raise NotImplementedError
 
+    subtask_names: tuple[str, ...] = ()
+    """The staged progress's stages as subtasks, in order (empty: the instruction alone)."""
+
+    def subtasks(self, goal: dict) -> list[str]:
+        """The subtasks an oracle critic decomposes the instruction into: one per stage of the
+        task's staged progress (:func:`pwtf.tasks.more_common.staged`); [] = no decomposition."""
+        return list(self.subtask_names)
+
+    def current_subtask(self, state: SceneState, goal: dict) -> int:
+        """Index into :meth:`subtasks` of the stage ``state`` is in, read off the staged
+        progress: with two stages (grasp, then use) the second once the object is held (progress
+        at least :data:`pwtf.tasks.more_common.HOLD_W`, which only holding states reach)."""
+        from pwtf.tasks.more_common import HOLD_W
+
+        n = len(self.subtasks(goal))
+        if n <= 1:
+            return 0
+        return min(n - 1, int(self.progress(state, goal) >= HOLD_W - 1e-9))
+
     def scripted_solution(self, world: World, state: SceneState | None = None) -> list:
         """Waypoints (:class:`pwtf.sim.robot.Waypoint`) that solve the task from ``state``."""
         raise NotImplementedError

@@ -27,6 +27,7 @@ DOWN_TOL = 0.004
 class CleanUp(Task):
     name = "clean_up"
     instruction = "Wipe the tea with the sponge"
+    subtask_names = ("grasp the sponge", "wipe the tea with the sponge")
 
     def build(self, rng, distractors, assets, keep_out=()) -> Layout:
         sponge, s_info = O.make_sponge(assets, rng)

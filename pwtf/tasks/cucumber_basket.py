@@ -28,6 +28,7 @@ def _in_frame(point, position, quat) -> np.ndarray:
 class CucumberBasket(Task):
     name = "cucumber_basket"
     instruction = "Put the green cucumber into the basket"
+    subtask_names = ("grasp the green cucumber", "put it into the basket")
 
     def build(self, rng, distractors, assets, keep_out=()) -> Layout:
         cucumber = W.make_cucumber(assets, rng)

@@ -33,6 +33,7 @@ HEAD_UP_W = 0.3
 class LowestTune(Task):
     name = "lowest_tune"
     instruction = "Play the lowest pitch with the drum stick"
+    subtask_names = ("grasp the drum stick by its handle", "bring the stick's head down on the longest bar")
 
     def build(self, rng, distractors, assets, keep_out=()) -> Layout:
         stick, s_info = O.make_stick(assets, rng)

@@ -29,6 +29,12 @@ SPACING = 0.10
 LEVEL_TOL = 0.04
 UPRIGHT_TOL = math.radians(20.0)
 REGION = (0.34, 0.9, -0.28, 0.3)
+TURN_W = 0.3
+"""Metres of carry cost per radian the held shoe still has to turn. An action turns at most 0.2 rad
+but moves up to 0.1 m, so at 0.3 m/rad a full turn step is worth as much as a 6 cm move: the turn
+(the long part, up to ~16 steps for half a turn) goes on while the shoe is carried, not after."""
+PAIR_NAMES = ["red", "blue"]
+"""Colour names of :data:`PAIR_COLOURS`, for the subtasks."""
 PAIR_COLOURS = [((0.75, 0.1, 0.1), (0.9, 0.25, 0.2)), ((0.1, 0.3, 0.75), (0.2, 0.45, 0.9))]
 
 
@@ -84,14 +90,20 @@ class PairShoes(Task):
         comes down onto it (a funnel distance over the whole table), holds it and carries it to
         that spot, turned. Mean over pairs, below 1 until success.
         See :func:`pwtf.tasks.more_common.staged`."""
-        from pwtf.tasks.more_common import approach, funnel_cost, holding, staged
-
         if self.success(state, goal):
             return 1.0
         pairs = goal["pairs"]
         done = [self.paired(state, pair) for pair in pairs]
         k = done.index(False)
-        pair = pairs[k]
+        _, current = self._current(state, pairs[k])
+        score = (sum(done) - done[k] + current) / len(pairs)
+        return float(np.clip(score, 0.0, 0.95 if sum(done) < len(pairs) - 1 else 0.975))
+
+    @staticmethod
+    def _current(state: SceneState, pair: dict) -> tuple[bool, float]:
+        """(the mover is held, the staged progress of the pair in hand); see :meth:`progress`."""
+        from pwtf.tasks.more_common import approach, funnel_cost, holding, staged
+
         options = []
         for keep, mover, sign in ((pair["left"], pair["right"], -1.0), (pair["right"], pair["left"], 1.0)):
             kp, kq = state.objects[keep].position, state.objects[keep].quaternion
@@ -110,12 +122,29 @@ class PairShoes(Task):
         m = state.objects[mover]
         grasp = np.asarray(m.position, float) + [0.0, 0.0, 0.027]
         if not holding(state, mover, grasp):
-            current = staged(False, approach(state, grasp, yaw_of(m.quaternion)), 0.0)
-        else:
-            cost = funnel_cost(m.position, target, 0.05, 0.02) + 0.1 * turn
-            current = staged(True, 0.0, 1.0 - cost / 0.8)
-        score = (sum(done) - done[k] + current) / len(pairs)
-        return float(np.clip(score, 0.0, 0.95 if sum(done) < len(pairs) - 1 else 0.975))
+            return False, staged(False, approach(state, grasp, yaw_of(m.quaternion)), 0.0)
+        cost = funnel_cost(m.position, target, 0.05, 0.02) + TURN_W * turn
+        return True, staged(True, 0.0, 1.0 - cost / (0.8 + TURN_W * math.pi))
+
+    def subtasks(self, goal: dict) -> list[str]:
+        """Per pair (the goal's order, as the progress takes them): grasp one shoe, put it beside
+        its partner."""
+        out = []
+        for i, _ in enumerate(goal["pairs"]):
+            colour = PAIR_NAMES[i] if i < len(PAIR_NAMES) else f"pair {i + 1}"
+            out += [
+                f"grasp a {colour} shoe",
+                f"put it beside the other {colour} shoe, both pointing the same way, left shoe on the left",
+            ]
+        return out
+
+    def current_subtask(self, state: SceneState, goal: dict) -> int:
+        """2 k for the first unpaired pair k while its mover is not held, 2 k + 1 once it is."""
+        done = [self.paired(state, pair) for pair in goal["pairs"]]
+        if all(done):
+            return 2 * len(done) - 1
+        k = done.index(False)
+        return 2 * k + int(self._current(state, goal["pairs"][k])[0])
 
     def scripted_solution(self, world: World, state: SceneState | None = None) -> list:
         """Per pair, carry one shoe beside the other (the side that is free), turned parallel."""

@@ -27,6 +27,7 @@ ON_TOL = 0.005
 class PlayDrum(Task):
     name = "play_drum"
     instruction = "Hit the drum with the drum stick"
+    subtask_names = ("grasp the drum stick by its handle", "bring the stick's head down on the drum")
 
     def build(self, rng, distractors, assets, keep_out=()) -> Layout:
         stick, s_info = O.make_stick(assets, rng)

@@ -37,6 +37,7 @@ OUT_SIDE = 0.03
 class UnplugCharger(Task):
     name = "unplug_charger"
     instruction = "Unplug the charger"
+    subtask_names = ("grasp the charger's plug", "pull the plug out of the socket")
 
     def build(self, rng, distractors, assets, keep_out=()) -> Layout:
         strip, plug, info = O.make_power_strip(assets, rng)

@@ -27,6 +27,7 @@ TILT = math.radians(45.0)
 class WaterPlant(Task):
     name = "water_plant"
     instruction = "Water the plant with the cup"
+    subtask_names = ("grasp the cup", "carry it to the plant and pour")
 
     def build(self, rng, distractors, assets, keep_out=()) -> Layout:
         cup, c_info = O.make_cup(assets, rng)

@@ -132,10 +132,16 @@ class BaseCritic:
         return self.ask(Query("decompose", instruction, images=tuple(images)))
 
     def current_subtask(
-        self, instruction: str, subtasks: Sequence[str], images: Sequence[Image]
+        self, instruction: str, subtasks: Sequence[str], images: Sequence[Image], outcome: Any = None
     ) -> SubtaskChoice:
+        """``outcome``: the current simulator state's summary (only the oracle reads it; one copy
+        per image rides along as the query's outcomes)."""
         _need(subtasks, "current_subtask: no subtasks")
-        return self.ask(Query("current_subtask", instruction, images=tuple(images), options=tuple(subtasks)))
+        outs = tuple(outcome for _ in images) if outcome is not None else None
+        q = Query(
+            "current_subtask", instruction, images=tuple(images), options=tuple(subtasks), outcomes=outs
+        )
+        return self.ask(q)
 
     def choose_view(
         self, instruction: str, subtask: str, views: Mapping[str, Image], forbidden: str | None = None

@@ -146,7 +146,7 @@ class Critic(Protocol):
     def decompose(self, instruction: str, images: Sequence[Image]) -> Subtasks: ...
 
     def current_subtask(
-        self, instruction: str, subtasks: Sequence[str], images: Sequence[Image]
+        self, instruction: str, subtasks: Sequence[str], images: Sequence[Image], outcome: Any = None
     ) -> SubtaskChoice: ...
 
     def choose_view(

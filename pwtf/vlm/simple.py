@@ -133,17 +133,34 @@ class RandomCritic(BaseCritic):
 class OracleCritic(BaseCritic):
     """Picks the future whose simulator outcome scores highest under ``score_fn`` (the task's
     progress measure, supplied by the planner): an upper bound, not a VLM. Ties go to the lower
-    index. Views rotate through the allowed list; other calls return ``defaults``."""
+    index. Views rotate through the allowed list. With ``subtasks`` and ``stage_fn`` (the task's
+    stages, :meth:`pwtf.tasks.base.Task.subtasks`), ``decompose`` answers the stages and
+    ``current_subtask`` the stage of the current state's outcome; other calls (and those two
+    without them) return ``defaults``."""
 
     critic_name = "oracle"
     backend = "oracle"
 
-    def __init__(self, score_fn: Callable[[Any], float], defaults: Defaults | None = None) -> None:
+    def __init__(
+        self,
+        score_fn: Callable[[Any], float],
+        defaults: Defaults | None = None,
+        subtasks: Sequence[str] | None = None,
+        stage_fn: Callable[[Any], int] | None = None,
+    ) -> None:
         super().__init__()
         self.score_fn = score_fn
         self.model = getattr(score_fn, "__qualname__", type(score_fn).__name__)
         self.defaults = defaults or Defaults()
         self._view_turn = 0
+        self.set_stages(subtasks, stage_fn)
+
+    def set_stages(self, subtasks: Sequence[str] | None, stage_fn: Callable[[Any], int] | None) -> None:
+        """Subtasks from the task's staged progress and outcome -> index of the current one.
+        Subtasks set in ``defaults`` win (then ``current_subtask`` answers 0, the default)."""
+        explicit = bool(self.defaults.subtasks)
+        self.subtasks = [] if explicit else list(subtasks or [])
+        self.stage_fn = None if explicit or not self.subtasks else stage_fn
 
     def request_extra(self, query: Query) -> dict[str, Any] | None:
         if query.outcomes is None:
@@ -161,8 +178,14 @@ class OracleCritic(BaseCritic):
                     if name != query.forbidden:
                         break
             return ViewChoice(name, reasoning="critic: oracle (views in rotation)"), {}
+        if query.call == "decompose" and self.subtasks:
+            return Subtasks(list(self.subtasks), reasoning="critic: oracle (the task's progress stages)"), {}
         if query.call == "current_subtask":
-            return SubtaskChoice(0, reasoning="critic: oracle (constructor default)"), {}
+            if self.stage_fn is None or not query.outcomes:
+                return SubtaskChoice(0, reasoning="critic: oracle (constructor default)"), {}
+            index = int(self.stage_fn(query.outcomes[0]))
+            index = min(max(index, 0), len(query.options) - 1)
+            return SubtaskChoice(index, reasoning="critic: oracle (stage of the current state)"), {}
         return _default_answer("oracle", self.defaults, query), {}
 
     def _pick_best(self, outcomes: Sequence[Any] | None) -> BestPick:
