@@ -7,6 +7,7 @@ written to a temporary sibling and renamed), so a failure leaves the previous re
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -186,11 +187,14 @@ def main(
     except ValueError as exc:
         raise StageError(STAGE, f"bad mesh config: {exc}", fix="fix conf/mesh") from exc
     cams, path = load_cameras(cameras_json_path)
+    if cams.frame != "table" and cfg.table_clamp_m > 0:
+        cfg = dataclasses.replace(cfg, table_clamp_m=0.0)  # no table top at z = 0 to clamp to
     K, c2ws = camera_matrices(cams, path)
     depths, colors = read_frames(depth_source, len(c2ws), cams.width, cams.height, path)
     gt = load_gt(gt_mesh)
     t0 = time.perf_counter()
-    mesh = fuse(depths, colors, K, c2ws, cfg)
+    depth_stats: dict = {}
+    mesh = fuse(depths, colors, K, c2ws, cfg, stats=depth_stats)
     fuse_s = time.perf_counter() - t0
     if len(mesh.faces) == 0:
         raise StageError(
@@ -211,6 +215,9 @@ def main(
             "backend": cfg.backend,
             "voxel_m": cfg.voxel_m,
             "sdf_trunc_m": cfg.sdf_trunc_m,
+            "clamped_to_table_pixels": depth_stats["clamped_to_table_pixels"],
+            "clamped_to_table_fraction": depth_stats["clamped_to_table_pixels"]
+            / max(depth_stats["depth_pixels"], 1),
         }
     )
     with atomic_path(out_dir, STAGE) as tmp:

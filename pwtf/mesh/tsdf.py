@@ -42,6 +42,15 @@ class MeshConfig:
     """Workspace box, z lower bound: just below the table top (z = 0) so the table is kept."""
     z_max: float = 0.4
     """Workspace box, z upper bound."""
+    table_clamp_m: float = 0.05
+    """Depth points that land less than this far below the table top (z = 0 in the table frame) are
+    moved back along their ray onto the table top; 0 turns it off. Nothing is below the table top, so
+    such a point was seen through a surface the renderer left semi-transparent: measured on
+    cucumber_basket_s0 (ci), the splat lets the white board squares (the colour of the learned
+    background) show surfels under the table, and their median depth, ~24 mm too far, carved holes
+    into the table. Points farther below (the floor past the table's edge) are left to the box mask."""
+    table_tol_m: float = 0.004
+    """Points between the table top and this far below it are fused as they are (depth noise)."""
     mask_outside_box: bool = True
     """Drop depth pixels whose 3-D point lies outside the box (grown by sdf_trunc) before fusion:
     background walls and floor cost nothing and cannot leak into the crop."""
@@ -70,6 +79,8 @@ class MeshConfig:
             raise ValueError("voxel_m and sdf_trunc_m must be positive")
         if np.any(self.box_max <= self.box_min):
             raise ValueError(f"empty workspace box: min {self.box_min.tolist()}, max {self.box_max.tolist()}")
+        if self.table_clamp_m < 0 or self.table_tol_m < 0:
+            raise ValueError("table_clamp_m and table_tol_m must be >= 0")
         if self.backend not in ("voxelblockgrid", "uniform"):
             raise ValueError(f"unknown TSDF backend {self.backend!r} (use 'voxelblockgrid' or 'uniform')")
 
@@ -137,6 +148,30 @@ def mask_depth_to_box(
     hi = (cfg.box_max + cfg.sdf_trunc_m).astype(np.float32)
     keep = ((pw >= lo) & (pw <= hi)).all(axis=1).reshape(h, w)
     return np.where(keep, depth, np.float32(0.0))
+
+
+def clamp_below_table(
+    depth: np.ndarray, K: np.ndarray, c2w: np.ndarray, cfg: MeshConfig, rays=None
+) -> tuple[np.ndarray, int]:
+    """(depth, count): pixels whose point lies between ``table_tol_m`` and ``table_clamp_m`` below the
+    table top (z = 0) get the depth where their ray meets the table top instead. ``count`` is how
+    many pixels were moved. The ray crossed the table top before reaching such a point, so the first
+    surface along it is the table (or an object on it that the renderer missed): fusing the point as
+    it is would carve the table out of the volume (the white-board-square holes of issue #5)."""
+    if cfg.table_clamp_m <= 0:
+        return depth, 0
+    h, w = depth.shape
+    rays = pixel_rays(K, w, h) if rays is None else rays
+    dz = rays @ c2w[2, :3].astype(np.float32)  # world z per unit optical depth
+    cz = np.float32(c2w[2, 3])
+    d = depth.reshape(-1)
+    z = d * dz + cz
+    sel = (d > 0) & (dz < 0) & (z < -cfg.table_tol_m) & (z > -cfg.table_clamp_m)
+    if cz <= 0 or not sel.any():
+        return depth, 0
+    out = d.copy()
+    out[sel] = -cz / dz[sel]
+    return out.reshape(h, w), int(sel.sum())
 
 
 VBG_PIXEL_OFFSET = 0.5
@@ -244,26 +279,37 @@ def drop_small_clusters(mesh: trimesh.Trimesh, cfg: MeshConfig) -> trimesh.Trime
     return mesh.submesh([np.nonzero(mask)[0]], append=True)
 
 
-def prepare_frames(depths, colors, K, c2ws, cfg: MeshConfig, depth_trunc: float):
-    """Yield (clean float32 depth, uint8 rgb, c2w) per frame, masked to the box if configured."""
+def prepare_frames(depths, colors, K, c2ws, cfg: MeshConfig, depth_trunc: float, stats: dict | None = None):
+    """Yield (clean float32 depth, uint8 rgb, c2w) per frame: points just below the table top moved
+    onto it (:func:`clamp_below_table`), then masked to the box if configured. ``stats`` (a dict),
+    if given, receives ``depth_pixels`` and ``clamped_to_table_pixels`` totals."""
     rays = None
+    stats = {} if stats is None else stats
+    stats.setdefault("depth_pixels", 0)
+    stats.setdefault("clamped_to_table_pixels", 0)
     for depth, color, c2w in zip(depths, colors, c2ws):
         c2w = np.asarray(c2w, dtype=np.float64)
         d = clean_depth(depth, depth_trunc)
+        if rays is None or len(rays) != d.size:
+            rays = pixel_rays(K, d.shape[1], d.shape[0])
+        d, n = clamp_below_table(d, K, c2w, cfg, rays)
+        stats["clamped_to_table_pixels"] += n
+        stats["depth_pixels"] += int(np.count_nonzero(d))
         if cfg.mask_outside_box:
-            if rays is None or len(rays) != d.size:
-                rays = pixel_rays(K, d.shape[1], d.shape[0])
             d = mask_depth_to_box(d, K, c2w, cfg, rays)
         rgb = np.ascontiguousarray(np.asarray(color)[..., :3], dtype=np.uint8)
         yield d, rgb, c2w
 
 
-def fuse(depths, colors, K, c2ws, cfg: MeshConfig | None = None) -> trimesh.Trimesh:
+def fuse(
+    depths, colors, K, c2ws, cfg: MeshConfig | None = None, stats: dict | None = None
+) -> trimesh.Trimesh:
     """Fuse per-frame metric depth (H,W float32, metres along the optical axis; 0/NaN = none) and
     colour (H,W,3 uint8) seen by cameras ``c2ws`` (camera-to-world, OpenCV, table frame) with
     intrinsics ``K`` into a vertex-coloured mesh cropped to the workspace box.
 
     The result may be empty; callers decide whether that is an error (see :mod:`pwtf.mesh.stage`).
+    ``stats``: an optional dict that receives the depth-pixel counts of :func:`prepare_frames`.
     """
     cfg = cfg or MeshConfig()
     cfg.validate()
@@ -273,7 +319,7 @@ def fuse(depths, colors, K, c2ws, cfg: MeshConfig | None = None) -> trimesh.Trim
         raise ValueError(f"{len(depths)} depth maps, {len(colors)} colour images, {len(c2ws)} cameras")
     depth_trunc = resolve_depth_trunc(c2ws, cfg)
     frames = tqdm(
-        prepare_frames(depths, colors, K, c2ws, cfg, depth_trunc),
+        prepare_frames(depths, colors, K, c2ws, cfg, depth_trunc, stats),
         total=len(c2ws),
         desc="tsdf",
         disable=not cfg.progress,
