@@ -267,6 +267,24 @@ def release_check(tw, critic, instruction: str, subtask: str, held: str, cfg: Mp
     )
 
 
+def keep_hold_if_cut(tw, state_file, action, closed: bool, held: str | None, cfg: MpcConfig):
+    """(the action to execute, whether its release was dropped). Opening the fingers on a held
+    object in a motion that gets cut is not done: a truncated future stops at the cut, before
+    the fingers move, so no scored future showed the release; the fingers stay closed. Seen
+    with the wrist in its limit margin, where most futures are cut and the CEM mean's finger
+    value drifts below 0.5 by chance, dropping the stick (play_drum_s0). Leaves the twin in
+    ``state_file``'s state."""
+    action = list(action)
+    if not (closed and held is not None and action[6] < 0.5):
+        return action, False
+    trial = execute(tw, None, action, cfg.action)
+    p.restoreState(fileName=str(state_file), physicsClientId=tw.client)
+    if not trial.truncated:
+        return action, False
+    action[6] = 1.0
+    return action, True
+
+
 class _Recorder:
     """Video frames of the executed trajectory and the prompt grids, kept under a size budget."""
 
@@ -429,11 +447,20 @@ def run_episode(
             # Execute the final mean from the same state the rollouts started from.
             t0 = time.perf_counter()
             p.restoreState(fileName=str(state_file), physicsClientId=tw.client)
-            done = execute(tw, None, res.action, cfg.action, rec.on_step)
+            action, kept_closed = keep_hold_if_cut(tw, state_file, res.action, closed, held, cfg)
+            done = execute(tw, None, action, cfg.action, rec.on_step)
             timings["execute"] = time.perf_counter() - t0
             motions = [done]
             events: list[dict[str, Any]] = []
-            cmd_closed = bool(res.action[6] >= 0.5)
+            if kept_closed:
+                events.append(
+                    dict(
+                        kind="release_skipped",
+                        object=held,
+                        why=f"the opening motion was cut ({done.reason or 'truncated'}): kept holding",
+                    )
+                )
+            cmd_closed = bool(action[6] >= 0.5)
             t0 = time.perf_counter()
             twin_state = rename_state(capture(tw.lw), names)
             done_now = bool(task.success(twin_state, goal))
@@ -457,8 +484,8 @@ def run_episode(
             executed.append(
                 dict(
                     step=k,
-                    action=res.action,
-                    finger_closed=bool(res.action[6] >= 0.5),
+                    action=action,
+                    finger_closed=bool(action[6] >= 0.5),
                     truncated=done.truncated,
                     reason=done.reason,
                     grasped=done.grasped,
@@ -479,7 +506,7 @@ def run_episode(
                     index=k,
                     subtask=subtask,
                     view=view_name,
-                    action=res.action,
+                    action=action,
                     cem=res.iterations,
                     requests=requests + res.requests,
                     timings_s=timings,
@@ -489,7 +516,7 @@ def run_episode(
                     events=events,
                 )
             )
-            prev_view, prev_action = view_name, res.action
+            prev_view, prev_action = view_name, action
             if success:
                 break
     finally:

@@ -76,3 +76,35 @@ def test_oracle_episode_records_the_stage_subtasks(cucumber_twin, tmp_path):
     assert [s.subtask for s in again.steps] == ["grasp the green cucumber"] * 2
     assert all(s.requests for s in again.steps)
     assert again.critic == "oracle"
+
+
+def test_a_cut_release_keeps_holding(cucumber_twin, tmp_path):
+    from pwtf.plan.mpc import keep_hold_if_cut
+    from pwtf.sim.pool import save_state_file
+
+    tw = load(cucumber_twin[1])
+    try:
+        body = tw.bodies["cucumber"]
+        pos, quat = base_pose(tw.client, body)
+        yaw = p.getEulerFromQuaternion(quat.tolist())[2]
+        tw.robot.move_to(pos + [0, 0, 0.08], down_quat(yaw))
+        tw.robot.move_to(pos, down_quat(yaw))
+        assert execute(tw, None, [0, 0, 0, 0, 0, 0, 1]).grasped == "cucumber"
+        execute(tw, None, [0, 0, 0.03, 0, 0, 0, 1])
+        free = save_state_file(tw, tmp_path / "free.bullet")
+        opening = [0, 0, 0.02, 0, 0, 0, 0]
+        # Nothing cuts the motion: the release goes ahead.
+        assert keep_hold_if_cut(tw, free, opening, True, "cucumber", MpcConfig()) == (opening, False)
+        # A block against the forearm cuts every motion: the fingers stay closed.
+        link = p.getLinkState(tw.robot.body, 5, physicsClientId=tw.client)[0]
+        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[0.06] * 3, physicsClientId=tw.client)
+        p.createMultiBody(0, shape, basePosition=link, physicsClientId=tw.client)
+        cut = save_state_file(tw, tmp_path / "cut.bullet")
+        action, kept = keep_hold_if_cut(tw, cut, opening, True, "cucumber", MpcConfig())
+        assert kept and action == opening[:6] + [1.0]
+        assert tw.robot.grasped() == body  # left in the saved state, still holding
+        # Not holding, or already open: nothing to keep.
+        assert keep_hold_if_cut(tw, cut, opening, True, None, MpcConfig()) == (opening, False)
+        assert keep_hold_if_cut(tw, cut, opening, False, "cucumber", MpcConfig()) == (opening, False)
+    finally:
+        tw.close()
