@@ -157,3 +157,44 @@ def test_a_key_region_off_the_object_is_a_clear_error(keyboard_twin, tmp_path):
             segmentation=root / "segment" / "objects.json",
         )
     assert not (tmp_path / "twin").exists()
+
+
+def test_a_revolute_lid_region_opens_about_its_hinge(tmp_path):
+    """The same cut, revolute: the top 1 cm of a closed box is a lid hinged on its -x edge."""
+    from pwtf.segment.plane import Plane
+
+    box = trimesh.creation.box([0.1, 0.06, 0.04]).subdivide().subdivide()
+    box.apply_translation([0.5, 0.0, 0.02])
+    box.update_faces(box.triangles_center[:, 2] > 1e-4)
+    plane = Plane(np.array([0.0, 0.0, 1.0]), 0.0)
+    solid = R.solid_from_surface(box, plane, 0.002, smooth=0)
+    lid = R.JointRegion(
+        object="box", link="lid", point=[0.5, 0.0, 0.04], size=[0.1, 0.06], yaw_deg=0.0, thickness=0.01,
+        type="revolute", axis=[0.0, 1.0, 0.0], origin=[0.45, 0.0, 0.04], lower=-1.5, upper=0.0,
+        stiffness=0.0, damping=0.0,
+    )  # fmt: skip
+    body, [(_, _, part)] = R.split_parts(solid, [("lid_joint", lid)], plane, "box", smooth=0)
+    assert part.volume == pytest.approx(0.1 * 0.06 * 0.01, rel=0.15)
+    assert body.volume == pytest.approx(0.1 * 0.06 * 0.03, rel=0.15)
+    com = body.centroid
+    local = body.mesh.copy()
+    local.apply_translation(-com)
+    local.export(tmp_path / "visual.obj")
+    R.write_hulls(tmp_path / "collision.obj", [local.convex_hull])
+    child = R.part_link("lid_joint", lid, part, com, 900.0, tmp_path, [0.5, 0.5, 0.5, 1.0], 0.01)
+    (tmp_path / "box.urdf").write_text(R.object_urdf("box", 1.0, np.ones(3) * 1e-3, [0.5] * 4, [child]))
+    c = p.connect(p.DIRECT)
+    try:
+        p.setGravity(0, 0, -9.81, physicsClientId=c)
+        b = p.loadURDF(str(tmp_path / "box.urdf"), com.tolist(), useFixedBase=True, physicsClientId=c)
+        assert p.getJointInfo(b, 0, physicsClientId=c)[2] == p.JOINT_REVOLUTE
+        p.setJointMotorControl2(b, 0, p.VELOCITY_CONTROL, force=0, physicsClientId=c)
+        for _ in range(120):  # lift the free (+x) edge of the lid
+            p.applyExternalForce(b, 0, [0, 0, 2.0], [0.55, 0.0, 0.04], p.WORLD_FRAME, physicsClientId=c)
+            p.stepSimulation(physicsClientId=c)
+        angle = p.getJointState(b, 0, physicsClientId=c)[0]
+        assert angle < -0.3, angle  # opened upwards (about +y, negative angle lifts +x)
+        hinge = p.getLinkState(b, 0, physicsClientId=c)[4]  # link frame = the hinge point
+        assert np.allclose(hinge, [0.45, 0.0, 0.04], atol=1e-3)
+    finally:
+        p.disconnect(c)
