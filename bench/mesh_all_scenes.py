@@ -91,14 +91,21 @@ def scene_row(ws: Path, scene: str, times: dict, targets: dict) -> dict:
     last = {}
     for st, rc, wall in calls:
         last[st] = (rc, wall)
-    bad = [f"dvc repro {st.replace('+', ' ')} rc={rc}" for st, (rc, _) in last.items() if rc]
+    for st, (rc, _) in last.items():
+        if rc:
+            # dvc repro stops at the first failing stage: the first of the call without outputs
+            todo = [x for x in st.split("+") if x not in row["ran"]]
+            where = f"{todo[0]} failed" if todo else "failed"
+            row["fail"].append(f"{where} (dvc repro rc={rc})")
     row["rc"] = max((rc for rc, _ in last.values()), default=None)
     row["wall"] = sum(w for _, w in last.values()) if last else None
-    row["fail"] += bad
     sp = _json(d / "splat" / scene / "metrics.json")
     me = _json(d / "mesh" / scene / "metrics.json")
     tm = _json(d / "twin_metrics" / scene / "metrics.json")
     row["has"] = sp is not None or me is not None
+    if not row["has"] and not calls:
+        row["fail"].append("not run")
+        return row
     if sp is None:
         row["fail"].append("no splat metrics.json")
     else:
@@ -145,6 +152,8 @@ def table(rows: list[dict]) -> str:
     head = ["scene", "profile", "ran", "rc"] + [c[1] for c in COLUMNS] + ["misses (PSNR / depth / chamfer)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
+        if r["fail"] == ["not run"]:
+            continue
         ran = "+".join(st.replace("twin_metrics", "tm").replace("twin_gt", "gt") for st in r["ran"]) or "–"
         cells = [r["scene"], r["profile"], ran, _cell(r["rc"], None)]
         cells += [_cell(r.get(k), f) for k, _, f in COLUMNS]
@@ -194,7 +203,8 @@ def main(argv=None) -> int:
     rows = list(by_scene.values())
     rows.sort(key=lambda r: (r["scene"].rsplit("_s", 1)[-1], r["scene"]))
     ran = [r for r in rows if r["has"]]
-    fails = [r for r in rows if r["fail"]]
+    fails = [r for r in rows if r["fail"] and r["fail"] != ["not run"]]
+    not_run = [r["scene"] for r in rows if r["fail"] == ["not run"]]
     misses = [r for r in ran if r["miss"]]
     n_exp = sum(bool(r.get("exposure")) for r in ran)
     parts = [
@@ -218,8 +228,10 @@ def main(argv=None) -> int:
         f"Scenes with splat or mesh metrics: {len(ran)} of {len(rows)}; meeting all three targets: "
         f"{len(ran) - len(misses)} of {len(ran)}.",
     ]
+    if not_run:
+        parts += ["", f"Not run yet ({len(not_run)}): {', '.join(not_run)}."]
     if fails:
-        parts += ["", "Not run or failed:"] + [f"- {r['scene']}: {'; '.join(r['fail'])}" for r in fails]
+        parts += ["", "Failed:"] + [f"- {r['scene']}: {'; '.join(r['fail'])}" for r in fails]
     if misses:
         counts = {
             k: sum(any(m.startswith(k) for m in r["miss"]) for r in misses)
