@@ -27,6 +27,8 @@ from pwtf.tasks.state import RobotState, SceneState, capture
 ACTION_SCALE = np.array([0.1, 0.1, 0.1, 0.2, 0.2, 0.2])
 """Bounds of |dx|, |dy|, |dz| (m) and |rx|, |ry|, |rz| (rad) per step (the paper code's)."""
 ACTION_DIM = 7
+STRICT_RESIDUAL = 1e-7
+"""pybullet's default solverResidualThreshold."""
 ARM_LINKS = tuple(range(8))
 """panda_link1 .. panda_link8: the arm proper (hand = 8, fingers = 9, 10, grasp target = 11)."""
 HAND_LINKS = (8, 9, 10)
@@ -52,6 +54,17 @@ class ActionConfig:
     """Arm position-control gain (pybullet positionGain)."""
     check_every: int = 2
     """Check contacts and limits every this many steps (1 = every step)."""
+    solver_residual: float | None = None
+    """Opt-in speed-up: pybullet's ``solverResidualThreshold`` during the action (the default,
+    :data:`STRICT_RESIDUAL`, is restored after it); None keeps the default. The contact solver
+    stops iterating once its squared impulse residual falls below it; pybullet's default runs
+    nearly all 50 iterations every step on objects merely resting on the table. 1e-5 cut the
+    physics CPU time per rollout by 15-48% (measured under load, ``bench/rollout_speed.py``) with
+    object poses agreeing about as well as under a 1 um action change, but it weakens grasps: of
+    9 scripted grasp-and-lift trials on the ground-truth twin's cucumber, the one that held with
+    the default dropped with 1e-5 and with 1e-6 (a 1 um action change kept it), so it is off by
+    default. (Loosening only the steps where the robot touches nothing dropped all 3 grasps that
+    held in 18 trials on the ground-truth and ci twins.)"""
 
 
 @dataclass
@@ -214,6 +227,8 @@ def execute(tw, state_id: int | None, action, cfg: ActionConfig | None = None, o
     ks = np.arange(1, total + 1)
     frac = np.minimum(1.0, ks / max(cfg.hold_steps, 1))
     targets = (q0[None, :] + (q_goal - q0)[None, :] * frac[:, None]).tolist()
+    if cfg.solver_residual is not None:
+        p.setPhysicsEngineParameter(solverResidualThreshold=cfg.solver_residual, physicsClientId=cid)
     t1 = time.perf_counter()
     for k in range(1, total + 1):
         q = targets[k - 1]
@@ -235,6 +250,8 @@ def execute(tw, state_id: int | None, action, cfg: ActionConfig | None = None, o
             reason = _check(tw, cfg, static, lo_ok, hi_ok, q_start, press0)
             if reason:
                 break
+    if cfg.solver_residual is not None:
+        p.setPhysicsEngineParameter(solverResidualThreshold=STRICT_RESIDUAL, physicsClientId=cid)
     t_step = time.perf_counter() - t1
     t2 = time.perf_counter()
     state = capture(tw.lw)

@@ -38,8 +38,9 @@ class PoolConfig:
     """Worker processes; 0 = serial in this process."""
     start_method: str = "spawn"
     """multiprocessing start method: 'spawn' (safe with pybullet clients open) or 'fork' (faster start)."""
-    chunks_per_worker: int = 2
-    """Candidates are sent in contiguous chunks; more chunks balance load, fewer cut overhead."""
+    chunks_per_worker: int = 6
+    """Candidates are sent in contiguous chunks; more chunks balance load (a candidate that moves
+    an object costs ~2x one that does not), fewer cut overhead (a few ms per chunk)."""
 
 
 class Runner:

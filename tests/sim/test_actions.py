@@ -74,3 +74,40 @@ def test_close_on_cucumber_reports_grasp(cucumber_twin):
         assert open_r.grasped is None
     finally:
         tw.close()
+
+
+def test_opt_in_loose_solver_agrees_in_free_space_and_is_undone(cucumber_twin):
+    """``ActionConfig.solver_residual`` (off by default): a move through free space ends where it
+    does with pybullet's default solver, and the next default action is simulated exactly as if
+    the loose one had never run (the client's setting is restored)."""
+    from pwtf.sim.actions import ActionConfig
+    from pwtf.sim.robot import down_quat
+
+    loose = ActionConfig(solver_residual=1e-5)
+    assert ActionConfig().solver_residual is None
+    tw = load(cucumber_twin[1])
+    try:
+        up = [0, 0, 0.05, 0, 0, 0.1, 0]
+        r_exact = execute(tw, tw.state_id, up)
+        r_loose = execute(tw, tw.state_id, up, loose)
+        assert not r_loose.state.touching("cucumber", "robot")
+        ee = np.array(r_loose.state.robot.ee_position) - r_exact.state.robot.ee_position
+        assert 0 < np.linalg.norm(ee) < 1e-4  # a different solve, the same place
+        for name, o in r_exact.objects.items():
+            assert np.linalg.norm(np.array(r_loose.objects[name].position) - o.position) < 5e-4, name
+        c = capture(tw.lw).objects["cucumber"]
+        p.restoreState(tw.state_id, physicsClientId=tw.client)
+        yaw = p.getEulerFromQuaternion(c.quaternion)[2]
+        tw.robot.move_to((c.position[0], c.position[1], 0.15), down_quat(yaw))
+        tw.robot.move_to((c.position[0], c.position[1], max(c.position[2], 0.018)), speed=0.06)
+        at_object = p.saveState(physicsClientId=tw.client)
+        lift = [0, 0, 0.03, 0, 0, 0, 1]
+        g1 = execute(tw, at_object, lift)
+        g_loose = execute(tw, at_object, lift, loose)
+        g2 = execute(tw, at_object, lift)
+        assert g1.grasped == "cucumber"
+        assert g2.state.to_dict() == g1.state.to_dict() and g2.trajectory == g1.trajectory
+        assert g_loose.state.to_dict() != g1.state.to_dict()
+        p.removeState(at_object, physicsClientId=tw.client)
+    finally:
+        tw.close()
