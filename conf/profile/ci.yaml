@@ -34,3 +34,9 @@ splat:
     reg_from_iter: 150
     checkpoint_every: 100
     progress: false
+mesh:
+  # measured on cucumber_basket_s0 (ci chain, with table_clamp_m): 12 mm instead of 16 mm keeps the
+  # basket's thin walls from inflating: vertices within 5 mm of the truth in the object's box
+  # basket 0.41 -> 0.45, cucumber 0.47 -> 0.55; twin F@5mm basket 0.51 -> 0.54, cucumber
+  # 0.50 -> 0.58 (basket centroid 18.6 -> 20.5 mm); scene chamfer 3.23 -> 3.13 mm.
+  sdf_trunc_m: 0.012
