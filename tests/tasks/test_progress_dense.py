@@ -65,3 +65,23 @@ def test_holding_scores_above_any_approach(starts, task):
     held.contacts.append(Contact(*sorted((name, "robot")), 10.0, 0.0))
     assert t.progress(held, goal) > 0.25 >= t.progress(near, goal)
     assert not t.success(held, goal) and t.progress(held, goal) < 1.0
+
+
+@pytest.mark.parametrize("task", sorted(known_tasks()))
+def test_oracle_subtasks_follow_the_stages(starts, task):
+    """The oracle's subtasks are the progress stages: the grasp at the start, the next stage
+    once the object (for pair_shoes, a shoe of the first pair) is held."""
+    t = get_task(task)
+    goal, start = starts[task]
+    subtasks = t.subtasks(goal)
+    assert t.current_subtask(start, goal) == 0
+    if task == "press_spacebar":  # one stage: the instruction alone
+        assert subtasks == []
+        return
+    assert len(subtasks) == (4 if task == "pair_shoes" else 2) and len(set(subtasks)) == len(subtasks)
+    assert subtasks[0].startswith("grasp")
+    held = copy.deepcopy(start)
+    held.robot = None  # no robot reading: only the contact decides
+    names = [goal["pairs"][0]["left"], goal["pairs"][0]["right"]] if "pairs" in goal else [_main_object(goal)]
+    held.contacts += [Contact(*sorted((n, "robot")), 10.0, 0.0) for n in names]
+    assert t.current_subtask(held, goal) == 1
