@@ -327,12 +327,11 @@ def taubin_smooth(
     n = len(v)
     f = np.asarray(faces, np.int64)
     e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    e = np.unique(np.sort(e, axis=1), axis=0)
     e = e[e[:, 0] != e[:, 1]]
     adj = sp.coo_matrix(
         (np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), (n, n)
-    ).tocsr()
-    adj.data[:] = 1.0  # distinct neighbours, whatever the coo summed
+    ).tocsr()  # sums an edge's repeats (one per face using it, both directions) into one entry
+    adj.data[:] = 1.0  # each distinct neighbour once
     deg = np.asarray(adj.sum(1)).ravel()
     free = (deg > 0) if pinned is None else (deg > 0) & ~np.asarray(pinned, bool)
     inv = np.where(deg > 0, 1.0 / np.maximum(deg, 1), 0.0)[:, None]
