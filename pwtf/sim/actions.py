@@ -134,8 +134,8 @@ def _check(tw, cfg: ActionConfig, static: set[int], lo_ok=None, hi_ok=None, q_st
     """'' or why the rollout stops: an arm link touching something, the hand pressing static
     scenery, a joint within ``joint_margin`` of a limit (``lo_ok``/``hi_ok``: the limits moved in
     by the margin, precomputed by the caller). Names are looked up only when something is found.
-    ``press0``: static body -> the hand's force on it when the action started (see
-    :func:`hand_static_press`); only pressing ``hand_static_force`` harder than that truncates."""
+    ``press0``: the contact forces when the action started (:func:`start_press`); only
+    touching ``contact_force`` (arm) or ``hand_static_force`` (hand) harder than that truncates."""
     robot = tw.robot
     cid = tw.client
     body = robot.body
@@ -144,12 +144,14 @@ def _check(tw, cfg: ActionConfig, static: set[int], lo_ok=None, hi_ok=None, q_st
         if other == body:
             continue
         link, force = c[3], c[9]
-        if link in ARM_LINKS and force > cfg.contact_force:
+        if link in ARM_LINKS and force > cfg.contact_force + (
+            press0.get(("arm", other), 0.0) if press0 else 0.0
+        ):
             return f"arm_contact:{tw.lw.names().get(other, other)}"
         if (
             link in HAND_LINKS
             and other in static
-            and force > cfg.hand_static_force + (press0.get(other, 0.0) if press0 else 0.0)
+            and force > cfg.hand_static_force + (press0.get(("hand", other), 0.0) if press0 else 0.0)
         ):
             return f"hand_static:{tw.lw.names().get(other, other)}"
     if lo_ok is None:
@@ -168,14 +170,23 @@ def _check(tw, cfg: ActionConfig, static: set[int], lo_ok=None, hi_ok=None, q_st
     return ""
 
 
-def hand_static_press(tw, static: set[int]) -> dict[int, float]:
-    """Static body -> the largest force of one hand/finger contact on it now. A state that ends
-    pressing (e.g. a truncated step) would otherwise truncate every later action at its first
-    check, even one that lifts away: a dead end, as a joint in its limit margin would be."""
-    out: dict[int, float] = {}
+def start_press(tw, static: set[int]) -> dict[tuple[str, int], float]:
+    """('arm', body) / ('hand', static body) -> the largest force of one arm-link / hand contact
+    on it now. A state that ends touching (e.g. a truncated step) would otherwise truncate every
+    later action at its first check, even one that moves away: a dead end, as a joint in its
+    limit margin would be."""
+    out: dict[tuple[str, int], float] = {}
     for c in p.getContactPoints(bodyA=tw.robot.body, physicsClientId=tw.client):
-        if c[3] in HAND_LINKS and c[2] in static:
-            out[c[2]] = max(out.get(c[2], 0.0), float(c[9]))
+        other = c[2]
+        if other == tw.robot.body:
+            continue
+        if c[3] in ARM_LINKS:
+            key = ("arm", other)
+        elif c[3] in HAND_LINKS and other in static:
+            key = ("hand", other)
+        else:
+            continue
+        out[key] = max(out.get(key, 0.0), float(c[9]))
     return out
 
 
@@ -214,7 +225,7 @@ def execute(tw, state_id: int | None, action, cfg: ActionConfig | None = None, o
             physicsClientId=cid,
         )
     static = static_bodies(tw)
-    press0 = hand_static_press(tw, static)
+    press0 = start_press(tw, static)
     gains = [cfg.position_gain] * 7
     forces = robot.max_force.tolist()
     lo_ok = (robot.lower + cfg.joint_margin).tolist()

@@ -95,16 +95,16 @@ def test_a_cut_release_keeps_holding(cucumber_twin, tmp_path):
         opening = [0, 0, 0.02, 0, 0, 0, 0]
         # Nothing cuts the motion: the release goes ahead.
         assert keep_hold_if_cut(tw, free, opening, True, "cucumber", MpcConfig()) == (opening, False)
-        # A block against the forearm cuts every motion: the fingers stay closed.
-        link = p.getLinkState(tw.robot.body, 5, physicsClientId=tw.client)[0]
-        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[0.06] * 3, physicsClientId=tw.client)
-        p.createMultiBody(0, shape, basePosition=link, physicsClientId=tw.client)
-        cut = save_state_file(tw, tmp_path / "cut.bullet")
-        action, kept = keep_hold_if_cut(tw, cut, opening, True, "cucumber", MpcConfig())
-        assert kept and action == opening[:6] + [1.0]
+        # Opening while driving the hand 10 cm into the table: the motion is cut, the fingers
+        # stay closed.
+        down = [0, 0, -0.1, 0, 0, 0, 0]
+        assert execute(tw, None, down).truncated
+        p.restoreState(fileName=str(free), physicsClientId=tw.client)
+        action, kept = keep_hold_if_cut(tw, free, down, True, "cucumber", MpcConfig())
+        assert kept and action == down[:6] + [1.0]
         assert tw.robot.grasped() == body  # left in the saved state, still holding
         # Not holding, or already open: nothing to keep.
-        assert keep_hold_if_cut(tw, cut, opening, True, None, MpcConfig()) == (opening, False)
-        assert keep_hold_if_cut(tw, cut, opening, False, "cucumber", MpcConfig()) == (opening, False)
+        assert keep_hold_if_cut(tw, free, down, True, None, MpcConfig()) == (down, False)
+        assert keep_hold_if_cut(tw, free, down, False, "cucumber", MpcConfig()) == (down, False)
     finally:
         tw.close()
