@@ -13,6 +13,12 @@ them); the ``ci`` profile is not held to them by design (160 px, 300 steps) but 
 same way. The twin columns are the worst movable object's F-score@5 mm, volumetric IoU and
 centroid error, as ``twin_metrics`` reports them (``targets.*.worst_movable``).
 
+``--layouts`` regenerates each scene's world with the importable ``pwtf.synth`` (the current code)
+from ``conf/scene/<scene>.yaml`` and compares the task's objects' poses with the workspace's cached
+``data/scenes/<scene>/gt/world.json``: a scan made by older code whose layout has since changed
+no longer matches the config's clicks (``conf/objects``), so its segmentation names the wrong
+thing or fails; the column ``layout`` says ``same`` or which task object moved and by how much.
+
 ``--times`` reads runner logs' ``END <scene> rc=<rc> wall=<s>s [stages=a+b+...]`` lines: the exit
 status and wall time of each ``dvc repro --single-item <stage>@<scene> ...`` call; the column
 ``ran`` lists the stages whose outputs exist. Prints the table as Markdown (one row per scene,
@@ -79,6 +85,38 @@ def _worst(tm: dict, key: str):
     if not vals:
         return None
     return max(vals) if key == "centroid_error_mm" else min(vals)
+
+
+def layout_change(ws: Path, scene: str) -> str:
+    """'same', or the task objects whose cached pose differs from the current code's layout."""
+    import tempfile
+
+    from pwtf.synth.scene import SceneConfig, generate_world
+
+    sc = _yaml(ws / "conf" / "scene" / f"{scene}.yaml")
+    old_path = ws / "data" / "scenes" / scene / "gt" / "world.json"
+    if not sc or not old_path.is_file():
+        return "?"
+    seg = _yaml(ws / "data" / "config" / scene / "segment.yaml").get("segment", {})
+    names = set(seg.get("movable") or []) | set(seg.get("targets") or [])
+    cfg = SceneConfig(task=sc["task"], seed=int(sc.get("seed", 0)), distractors=int(sc.get("distractors", 0)))
+    with tempfile.TemporaryDirectory() as td:
+        generate_world(cfg, Path(td))
+        new = json.loads((Path(td) / "world.json").read_text())
+    old = json.loads(old_path.read_text())
+    po = {o["name"]: np.asarray(o["pose"]["position"]) for o in old["objects"]}
+    moved = []
+    for o in new["objects"]:
+        n = o["name"]
+        if names and n not in names:
+            continue
+        if n not in po:
+            moved.append(f"{n} new")
+            continue
+        d = 100 * float(np.linalg.norm(np.asarray(o["pose"]["position"]) - po[n]))
+        if d > 0.5:
+            moved.append(f"{n} {d:.1f} cm")
+    return "moved: " + ", ".join(moved) if moved else "same"
 
 
 def scene_row(ws: Path, scene: str, times: dict, targets: dict) -> dict:
@@ -149,13 +187,21 @@ def _cell(v, fmt) -> str:
 
 
 def table(rows: list[dict]) -> str:
-    head = ["scene", "profile", "ran", "rc"] + [c[1] for c in COLUMNS] + ["misses (PSNR / depth / chamfer)"]
+    layouts = any("layout" in r for r in rows)
+    head = (
+        ["scene", "profile"]
+        + (["layout"] if layouts else [])
+        + ["ran", "rc"]
+        + [c[1] for c in COLUMNS]
+        + ["misses (PSNR / depth / chamfer)"]
+    )
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         if r["fail"] == ["not run"]:
             continue
         ran = "+".join(st.replace("twin_metrics", "tm").replace("twin_gt", "gt") for st in r["ran"]) or "–"
-        cells = [r["scene"], r["profile"], ran, _cell(r["rc"], None)]
+        cells = [r["scene"], r["profile"]] + ([r.get("layout", "?")] if layouts else [])
+        cells += [ran, _cell(r["rc"], None)]
         cells += [_cell(r.get(k), f) for k, _, f in COLUMNS]
         notes = r["fail"] + r["miss"]
         cells.append("ok" if not notes else "; ".join(r["fail"] + r["miss"]))
@@ -167,7 +213,7 @@ def table(rows: list[dict]) -> str:
         if not group:
             continue
         for name, fn in (("min", np.min), ("median", np.median), ("max", np.max)):
-            cells = [f"*{name}*", profile, f"{len(group)} scenes", ""]
+            cells = [f"*{name}*", profile] + ([""] if layouts else []) + [f"{len(group)} scenes", ""]
             for k, _, f in COLUMNS:
                 vals = [r[k] for r in group if r.get(k) is not None]
                 cells.append(_cell(float(fn(vals)) if vals else None, f))
@@ -183,6 +229,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="write the Markdown here")
     ap.add_argument("--note", default="", help="text put above the table (date, machine, load)")
     ap.add_argument("--times", nargs="*", type=Path, default=[], help="runner logs with END lines")
+    ap.add_argument("--layouts", action="store_true", help="compare cached layouts with the current code's")
     ap.add_argument("--psnr", type=float, default=TARGETS["psnr"], help="held-out PSNR target (dB, >=)")
     ap.add_argument(
         "--depth", type=float, default=TARGETS["depth"], help="median depth error target (mm, <=)"
@@ -198,6 +245,8 @@ def main(argv=None) -> int:
         for s in scenes:
             row = scene_row(ws, s, times, targets)
             row["profile"] = pipe.get("profile", "?")
+            if args.layouts and row["fail"] != ["not run"]:
+                row["layout"] = layout_change(ws, s)
             if s not in by_scene or (row["has"] and not by_scene[s]["has"]):
                 by_scene[s] = row
     rows = list(by_scene.values())
