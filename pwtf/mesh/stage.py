@@ -218,6 +218,7 @@ def main(
             "clamped_to_table_pixels": depth_stats["clamped_to_table_pixels"],
             "clamped_to_table_fraction": depth_stats["clamped_to_table_pixels"]
             / max(depth_stats["depth_pixels"], 1),
+            "filled_as_table_pixels": depth_stats["filled_as_table_pixels"],
         }
     )
     with atomic_path(out_dir, STAGE) as tmp:

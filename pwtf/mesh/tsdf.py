@@ -51,6 +51,11 @@ class MeshConfig:
     into the table. Points farther below (the floor past the table's edge) are left to the box mask."""
     table_tol_m: float = 0.004
     """Points between the table top and this far below it are fused as they are (depth noise)."""
+    fill_table_holes: bool = True
+    """Pixels without depth (the renderer's alpha below its threshold) that form a region enclosed by
+    the table in the image (not touching the border, at least 90 % of its rim on the table top,
+    within 2 x table_tol_m) get the depth of the table top: the same white squares, where the fit
+    left even less opacity. Off where there is no table frame (see table_clamp_m)."""
     mask_outside_box: bool = True
     """Drop depth pixels whose 3-D point lies outside the box (grown by sdf_trunc) before fusion:
     background walls and floor cost nothing and cannot leak into the crop."""
@@ -174,6 +179,51 @@ def clamp_below_table(
     return out.reshape(h, w), int(sel.sum())
 
 
+TABLE_RIM_FRACTION = 0.9
+"""A depthless region is filled as table only if this much of its one-pixel rim lies on the table."""
+
+
+def fill_table_holes(
+    depth: np.ndarray, K: np.ndarray, c2w: np.ndarray, cfg: MeshConfig, rays=None
+) -> tuple[np.ndarray, int]:
+    """(depth, count): the depthless regions that the table encloses in this image (see
+    ``MeshConfig.fill_table_holes``) filled with the depth of the table top z = 0; ``count`` pixels.
+    Regions touching the image border (the backdrop past the table's edge), rimmed by objects, or
+    whose table point would fall outside the workspace box are left empty."""
+    from scipy import ndimage
+
+    h, w = depth.shape
+    cz = float(c2w[2, 3])
+    if not cfg.fill_table_holes or cz <= 0:
+        return depth, 0
+    rays = pixel_rays(K, w, h) if rays is None else rays
+    dz = rays @ c2w[2, :3].astype(np.float32)
+    d = depth.reshape(-1)
+    t_plane = np.where(dz < 0, -cz / np.minimum(dz, -1e-9), 0.0).astype(np.float32)
+    xy = (rays * t_plane[:, None]) @ c2w[:2, :3].T.astype(np.float32) + c2w[:2, 3].astype(np.float32)
+    in_box = np.all((xy >= cfg.box_min[:2]) & (xy <= cfg.box_max[:2]), axis=1) & (t_plane > 0)
+    candidate = ((d <= 0) & in_box).reshape(h, w)
+    labels, n = ndimage.label(candidate)
+    if n == 0:
+        return depth, 0
+    border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    grown = ndimage.grey_dilation(labels, size=3)
+    rim = (labels == 0) & (grown > 0)
+    z = (d * dz + np.float32(cz)).reshape(h, w)
+    on_table = rim & (depth > 0) & (np.abs(z) <= 2 * cfg.table_tol_m)
+    rim_n = np.bincount(grown[rim], minlength=n + 1)
+    table_n = np.bincount(grown[on_table], minlength=n + 1)
+    good = table_n >= TABLE_RIM_FRACTION * np.maximum(rim_n, 1)
+    good[0] = False
+    good[border] = False
+    fill = good[labels].reshape(-1)
+    if not fill.any():
+        return depth, 0
+    out = d.copy()
+    out[fill] = t_plane[fill]
+    return out.reshape(h, w), int(fill.sum())
+
+
 VBG_PIXEL_OFFSET = 0.5
 """open3d's VoxelBlockGrid samples depth at floor(u) where the pinhole model means round(u); shifting
 its principal point by half a pixel removes a ~2 mm bias into oblique surfaces (tests pin it)."""
@@ -281,12 +331,15 @@ def drop_small_clusters(mesh: trimesh.Trimesh, cfg: MeshConfig) -> trimesh.Trime
 
 def prepare_frames(depths, colors, K, c2ws, cfg: MeshConfig, depth_trunc: float, stats: dict | None = None):
     """Yield (clean float32 depth, uint8 rgb, c2w) per frame: points just below the table top moved
-    onto it (:func:`clamp_below_table`), then masked to the box if configured. ``stats`` (a dict),
-    if given, receives ``depth_pixels`` and ``clamped_to_table_pixels`` totals."""
+    onto it (:func:`clamp_below_table`), depthless regions the table encloses filled
+    (:func:`fill_table_holes`, only with the clamp on: both need the table frame), then masked to the
+    box if configured. ``stats`` (a dict), if given, receives ``depth_pixels``,
+    ``clamped_to_table_pixels`` and ``filled_as_table_pixels`` totals."""
     rays = None
     stats = {} if stats is None else stats
     stats.setdefault("depth_pixels", 0)
     stats.setdefault("clamped_to_table_pixels", 0)
+    stats.setdefault("filled_as_table_pixels", 0)
     for depth, color, c2w in zip(depths, colors, c2ws):
         c2w = np.asarray(c2w, dtype=np.float64)
         d = clean_depth(depth, depth_trunc)
@@ -294,6 +347,9 @@ def prepare_frames(depths, colors, K, c2ws, cfg: MeshConfig, depth_trunc: float,
             rays = pixel_rays(K, d.shape[1], d.shape[0])
         d, n = clamp_below_table(d, K, c2w, cfg, rays)
         stats["clamped_to_table_pixels"] += n
+        if cfg.table_clamp_m > 0:
+            d, n = fill_table_holes(d, K, c2w, cfg, rays)
+            stats["filled_as_table_pixels"] += n
         stats["depth_pixels"] += int(np.count_nonzero(d))
         if cfg.mask_outside_box:
             d = mask_depth_to_box(d, K, c2w, cfg, rays)
