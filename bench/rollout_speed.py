@@ -21,8 +21,8 @@ on the rollout before it in the same client, so the order matters).
 default: ``ActionConfig()`` (pybullet's default solver threshold).
 loose:  ``ActionConfig(solver_residual=1e-5)`` (opt-in: the solver stops iterating sooner).
 
-The pool: the same candidates on a 2-worker pool sent in 2 chunks per worker (the old default)
-and in 6 (the new one), interleaved: wall time, and the pool's CPU share (the workers' CPU time
+The pool: the same candidates on a 2-worker pool sent in 2 chunks per worker (the default) and in
+6, interleaved: wall time, and the pool's CPU share (the workers' CPU time
 over wall x workers; 1.0 = both busy throughout; an unbalanced split leaves one idle at the end).
 """
 

@@ -59,8 +59,9 @@ class ActionConfig:
     :data:`STRICT_RESIDUAL`, is restored after it); None keeps the default. The contact solver
     stops iterating once its squared impulse residual falls below it; pybullet's default runs
     nearly all 50 iterations every step on objects merely resting on the table. 1e-5 cut the
-    physics CPU time per rollout by 15-48% (measured under load, ``bench/rollout_speed.py``) with
-    object poses agreeing about as well as under a 1 um action change, but it weakens grasps: of
+    physics CPU time per rollout by 12-48% in runs under load (13% of a rendered rollout in
+    ``bench/rollout_speed.py``) with object poses agreeing about as well as under a 1 um action
+    change, but it weakens grasps: of
     9 scripted grasp-and-lift trials on the ground-truth twin's cucumber, the one that held with
     the default dropped with 1e-5 and with 1e-6 (a 1 um action change kept it), so it is off by
     default. (Loosening only the steps where the robot touches nothing dropped all 3 grasps that

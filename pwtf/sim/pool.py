@@ -38,9 +38,11 @@ class PoolConfig:
     """Worker processes; 0 = serial in this process."""
     start_method: str = "spawn"
     """multiprocessing start method: 'spawn' (safe with pybullet clients open) or 'fork' (faster start)."""
-    chunks_per_worker: int = 6
-    """Candidates are sent in contiguous chunks; more chunks balance load (a candidate that moves
-    an object costs ~2x one that does not), fewer cut overhead (a few ms per chunk)."""
+    chunks_per_worker: int = 2
+    """Candidates are sent in contiguous chunks; more chunks balance load, fewer cut overhead.
+    Replaying measured per-rollout CPU times of 3 x 90 candidates on the ci twin, the workers are
+    busy 96-98% of a batch's span with 2 (93% with 6, 98% with 12): the pool's low CPU share
+    under load is the load, not the split."""
 
 
 class Runner:
