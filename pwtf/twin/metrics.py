@@ -3,8 +3,10 @@ reader of ground truth about the twin's objects).
 
 Per object: F-score at 5 mm of its closed mesh (and of its segmented, open surface) against the
 true surface, volumetric IoU against the watertight true object (objects larger than 4 cm),
-centroid error (mm), volume error (%), and the settling displacement (mm) when the twin is loaded
-with the Franka (the twin's own property, reported here beside the rest).
+centroid error (mm), volume error (%), the twin's mass against the world's (movable objects), and
+the settling displacement (mm) when the twin is loaded with the Franka (the twin's own property,
+reported here beside the rest). A part cut out as a jointed link (a spacebar) counts with its
+object.
 """
 
 from __future__ import annotations
@@ -59,20 +61,37 @@ def object_meshes(twin_json) -> dict[str, dict]:
         if not st.get("flat"):
             closed = trimesh.load(d / "visual.obj", force="mesh", process=False)
             closed.apply_translation(com)
+            parts = []
+            for jt in o.joints:  # a user-declared part cut out as a link: measured with its object
+                part = st.get("parts", {}).get(jt.name)
+                if part and (d / f"{jt.link}_visual.obj").is_file():
+                    m = trimesh.load(d / f"{jt.link}_visual.obj", force="mesh", process=False)
+                    m.apply_translation(part["origin"])
+                    parts.append(m)
+            if parts:
+                closed = trimesh.util.concatenate([closed, *parts])
         out[o.name] = {
             "closed": closed,
             "surface": surface,
             "com": com,
             "volume_m3": st.get("volume_m3"),
             "flat": bool(st.get("flat")),
+            "mass_kg": float(st.get("mass_kg", o.mass)) if o.movable else 0.0,
         }
     return out
+
+
+def true_masses(world_json) -> dict[str, float]:
+    """GROUND TRUTH: name -> the world's mass of each non-static object (kg)."""
+    world = schemas.load(world_json, schemas.World, stage=STAGE)
+    return {o.name: float(o.physics.mass) for o in world.objects if o.kind != "static" and o.physics.mass > 0}
 
 
 def twin_object_metrics(twin_json, world_json, voxel: float = 0.002, count: int = 20_000) -> dict:
     from pwtf.mesh.metrics import surface_metrics
 
     out = {}
+    masses = true_masses(world_json)
     for name, ob in object_meshes(twin_json).items():
         gt = true_surface(world_json, name)
         if gt is None:
@@ -85,6 +104,10 @@ def twin_object_metrics(twin_json, world_json, voxel: float = 0.002, count: int 
             "precision_segmented_surface": seg_m["precision"],
             "recall_segmented_surface": seg_m["recall"],
         }
+        if ob["mass_kg"] > 0 and name in masses:  # the twin's volume x density guess vs the truth
+            m.update(
+                mass_kg=ob["mass_kg"], true_mass_kg=masses[name], mass_ratio=ob["mass_kg"] / masses[name]
+            )
         if ob["flat"]:
             w = gt.area_faces[:, None]
             true_c = (gt.triangles_center * w).sum(0) / w.sum()

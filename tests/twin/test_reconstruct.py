@@ -46,7 +46,14 @@ def built(tmp_path_factory):
         segmentation=segmented["objects_json"],
     )
     seconds = time.perf_counter() - t0
-    return {"twin_json": twin_json, "cfg": cfg, "owner": owner, "seconds": seconds, "root": root}
+    return {
+        "twin_json": twin_json,
+        "cfg": cfg,
+        "owner": owner,
+        "seconds": seconds,
+        "root": root,
+        "world_json": scene["world_json"],
+    }
 
 
 def test_objects_match_the_ground_truth(built):
@@ -267,3 +274,13 @@ def test_clean_up_scene_spill_and_sponge(tmp_path):
     assert m["ground_truth"]["spill"]["fscore_5mm_segmented_surface"] > 0.9
     assert m["ground_truth"]["spill"]["centroid_error_mm"] < 8.0
     assert max(m["settle"]["displacement_mm"].values()) < 2.0
+
+
+def test_twin_metrics_report_mass_against_the_truth(built):
+    from pwtf.twin.metrics import twin_object_metrics
+
+    m = twin_object_metrics(built["twin_json"], built["world_json"], count=5000)["cucumber"]
+    twin = schemas.load(built["twin_json"], schemas.Twin)
+    assert m["mass_kg"] == pytest.approx(twin.objects[0].mass)
+    assert m["true_mass_kg"] > 0 and m["mass_ratio"] == pytest.approx(m["mass_kg"] / m["true_mass_kg"])
+    assert 0.4 < m["mass_ratio"] < 2.5, m  # 900 kg/m^3 x the reconstructed volume, no material given

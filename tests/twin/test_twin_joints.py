@@ -198,3 +198,11 @@ def test_a_revolute_lid_region_opens_about_its_hinge(tmp_path):
         assert np.allclose(hinge, [0.45, 0.0, 0.04], atol=1e-3)
     finally:
         p.disconnect(c)
+
+
+def test_twin_metrics_measure_the_key_with_its_keyboard(keyboard_twin):
+    from pwtf.twin.metrics import object_meshes
+
+    closed = object_meshes(keyboard_twin["twin_json"])["keyboard"]["closed"]
+    # The base alone ends at its top (z 0.018); with the spacebar link the mesh reaches the key top.
+    assert closed.bounds[1][2] > keyboard_twin["key_top"][2] - 0.004
