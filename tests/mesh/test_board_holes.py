@@ -127,3 +127,11 @@ def test_depthless_white_squares_are_filled_as_table(fused):
     )
     assert cover > 0.98  # seen 1.000
     assert unfilled < 0.9  # seen 0.79
+
+
+def test_no_table_prior_without_a_table_frame(tmp_path):
+    """A board-less capture is posed in an arbitrary frame: z = 0 is no table, nothing is clamped."""
+    cams = dataclasses.replace(cameras(4), frame="arbitrary")
+    depth = stage.rendered_depth_source(render, board_splat(), cams, backend="numba")
+    m = stage.main(cams, depth, tmp_path / "mesh", CFG)
+    assert m["clamped_to_table_pixels"] == 0 and m["filled_as_table_pixels"] == 0
