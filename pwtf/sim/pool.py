@@ -25,6 +25,7 @@ import pybullet as p
 from pwtf.schemas import View
 from pwtf.sim.actions import ActionConfig, RolloutResult, execute
 from pwtf.sim.render import tiny_render
+from pwtf.synth import world as W
 
 RenderFn = Callable[..., np.ndarray]
 """``(tw, view, size) -> uint8 (size, size, 3)``; module-level so worker processes can import it."""
@@ -74,6 +75,7 @@ class Runner:
             if self._state_id is not None:
                 p.removeState(self._state_id, physicsClientId=self.tw.client)
             p.restoreState(fileName=key, physicsClientId=self.tw.client)
+            W.load_joint_states(self.tw.lw, key)  # break-away joints: constraints are not in the file
             self._state_id = p.saveState(physicsClientId=self.tw.client)
             self._state_file, self._state_mtime = key, mtime
             self._begin_state()
@@ -121,10 +123,6 @@ def _run_chunk(args) -> list[RolloutResult]:
     return _RUNNER.run(*args)
 
 
-def _ready(_: int) -> int:
-    return os.getpid()
-
-
 class SerialRunner:
     """The serial path: a :class:`Runner` in this process behind the pool's interface."""
 
@@ -147,7 +145,13 @@ class SerialRunner:
 
 
 class RolloutPool:
-    """Worker processes, each holding one loaded twin."""
+    """Worker processes, each holding one loaded twin.
+
+    Chunk ``j`` of a batch always goes to worker ``j % workers``, so every worker simulates the
+    same candidates in the same order on every run. That pinning matters: pybullet carries some
+    contact state across ``restoreState`` (a rollout's objects can differ by millimetres depending
+    on what the same client simulated before), so a pool handing chunks to whichever worker is free
+    would make a seeded planning step depend on scheduling."""
 
     def __init__(
         self, twin_json, cfg: PoolConfig | None = None, action_cfg=None, render_fn: RenderFn = tiny_render
@@ -157,11 +161,29 @@ class RolloutPool:
             raise ValueError("RolloutPool needs workers >= 1 (use SerialRunner for 0)")
         self.workers = self.cfg.workers
         ctx = mp.get_context(self.cfg.start_method)
-        self._pool = ctx.Pool(
-            self.workers, initializer=_init_worker, initargs=(str(Path(twin_json)), action_cfg, render_fn)
-        )
+        self._conns = []
+        self._procs = []
+        for _ in range(self.workers):
+            parent, child = ctx.Pipe()
+            proc = ctx.Process(
+                target=_worker_loop, args=(child, str(Path(twin_json)), action_cfg, render_fn), daemon=True
+            )
+            proc.start()
+            child.close()
+            self._conns.append(parent)
+            self._procs.append(proc)
         # Wait until every worker has loaded its twin, so timings exclude start-up.
-        self._pool.map(_ready, range(self.workers), chunksize=1)
+        for conn in self._conns:
+            self._receive(conn)
+
+    def _receive(self, conn):
+        try:
+            kind, payload = conn.recv()
+        except EOFError as e:
+            raise RuntimeError("a rollout worker process died (out of memory or killed)") from e
+        if kind == "error":
+            raise RuntimeError(f"a rollout worker failed: {payload}")
+        return payload
 
     def run(self, state_file, actions, view=None, size=128, render_truncated=False) -> list[RolloutResult]:
         actions = np.asarray(actions, float).reshape(-1, 7)
@@ -174,20 +196,54 @@ class RolloutPool:
         jobs = [
             (sf, actions[a:b], view, size, render_truncated) for a, b in zip(bounds[:-1], bounds[1:]) if b > a
         ]
+        for j, job in enumerate(jobs):  # a pipe per worker keeps its chunks in order
+            self._conns[j % self.workers].send(job)
         out: list[RolloutResult] = []
-        for chunk in self._pool.map(_run_chunk, jobs, chunksize=1):
-            out.extend(chunk)
+        for j in range(len(jobs)):
+            out.extend(self._receive(self._conns[j % self.workers]))
         return out
 
     def close(self) -> None:
-        self._pool.close()
-        self._pool.join()
+        for conn in self._conns:
+            try:
+                conn.send(None)
+                conn.close()
+            except (BrokenPipeError, OSError):
+                pass
+        for proc in self._procs:
+            proc.join(timeout=10)
+            if proc.is_alive():
+                proc.terminate()
+        self._conns, self._procs = [], []
 
     def __enter__(self):
         return self
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _worker_loop(conn, twin_json, action_cfg, render_fn) -> None:
+    """A worker: load the twin, then run the chunks it is sent, in order, until it gets None."""
+    try:
+        _init_worker(twin_json, action_cfg, render_fn)
+        conn.send(("ok", os.getpid()))
+    except Exception as e:  # noqa: BLE001 - reported to the parent, which raises
+        conn.send(("error", f"{type(e).__name__}: {e}"))
+        return
+    while True:
+        try:
+            job = conn.recv()
+        except EOFError:
+            return
+        if job is None:
+            break
+        try:
+            conn.send(("ok", _run_chunk(job)))
+        except Exception as e:  # noqa: BLE001
+            conn.send(("error", f"{type(e).__name__}: {e}"))
+    if _RUNNER is not None:
+        _RUNNER.close()
 
 
 def make_runner(
@@ -206,10 +262,12 @@ def make_runner(
 
 
 def save_state_file(tw, path) -> Path:
-    """Write the twin's current simulator state to ``path`` (a .bullet file) for the runners."""
+    """Write the twin's current simulator state to ``path`` (a .bullet file) for the runners, and its
+    break-away joints beside it (:func:`pwtf.synth.world.save_joint_states`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    W.save_joint_states(tw.lw, path)  # break-away joints beside it (first: a reader sees new with new)
     p.saveBullet(str(tmp), physicsClientId=tw.client)
     os.replace(tmp, path)
     return path
