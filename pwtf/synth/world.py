@@ -11,7 +11,7 @@ placeholder masses that :func:`build_world` replaces.
 from __future__ import annotations
 
 import math
-from collections import deque
+from collections import OrderedDict, deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -394,7 +394,15 @@ class Spring:
 
 SEAT_TOLERANCE = (0.001, 0.05)
 """A breakable joint's child within this distance (m) and angle (rad) of its connected pose is
-seated: after an outside change of state (``restoreState``, a reset pose) it is connected again."""
+seated. Only the fallback for an outside change of state that no saved joint record describes (a
+reset pose by hand, a state saved without :meth:`LoadedWorld.joint_states`): then it is connected
+again if seated, else not. A restored saved state gets back exactly the joint state saved with it."""
+
+JOINT_MEMORY = 64
+"""Saved joint records a :class:`Breakable` keeps in memory (the newest), to recognise restored states."""
+
+JOINTS_SUFFIX = ".joints.json"
+"""The file beside a saved ``.bullet`` state that holds its break-away joints (see :func:`save_joint_states`)."""
 
 MAX_FORCE_FACTOR = 20.0
 """A breakable joint's constraint may apply up to this multiple of its break force (it must be able
@@ -410,10 +418,15 @@ class Breakable:
     The pull is the force the constraint carries to hold the child, projected on ``spec.axis``
     (parent frame; a push into the socket or sideways does not count), or its magnitude without an
     axis. Once broken it stays broken while the simulation runs: a plug dropped back into its socket
-    is not plugged in again. pybullet's saved states do not hold user constraints, so before each
-    step the child's state is compared with the one after the last step; when something outside
-    the simulation changed it (``restoreState``, ``resetBasePositionAndOrientation``) the joint is
-    re-derived from geometry: connected if the child is seated (:data:`SEAT_TOLERANCE`), else not.
+    is not plugged in again. pybullet's saved states do not hold user constraints, so the joint's
+    own state (connected or broken, the pull filter) is saved beside them (:meth:`snapshot`, via
+    :meth:`LoadedWorld.joint_states` / :func:`save_joint_states`) and remembered by the child's and
+    parent's exact poses and velocities. Before each step the child's state is compared with the one
+    after the last step; when something outside the simulation changed it (``restoreState``,
+    ``resetBasePositionAndOrientation``) the joint takes the saved record of the restored state when
+    there is one (a connected joint is re-created at its seat pose, however far a push had moved
+    the child), and only otherwise is re-derived from geometry: connected if the child is seated
+    (:data:`SEAT_TOLERANCE`), else not.
     """
 
     key: str
@@ -430,6 +443,8 @@ class Breakable:
     """The averaged pull after the last step, newtons."""
     history: deque = field(default_factory=deque)
     last: tuple | None = None
+    saved: OrderedDict = field(default_factory=OrderedDict)
+    """Signature (:meth:`_signature`) of a saved state -> its joint record (:meth:`snapshot`)."""
 
     @property
     def connected(self) -> bool:
@@ -496,16 +511,60 @@ class Breakable:
             self.constraint = None
 
     def sync(self, cid: int) -> None:
-        """Connected if and only if the child is seated (at load, after an outside change)."""
+        """After an outside change (and at load): the joint state saved with the restored state
+        (:meth:`snapshot`) when the child and parent are exactly where a saved state had them, else
+        connected if and only if the child is seated."""
+        sig = self._signature(cid)
+        record = self.saved.get(sig)
+        if record is not None:
+            self.apply(cid, record, sig)
+            return
         dist, ang = self.seat_error(cid)
         if dist <= SEAT_TOLERANCE[0] and ang <= SEAT_TOLERANCE[1]:
+            self.disconnect(cid)  # anew: nothing carried over from the simulation before the change
             self.connect(cid)
             self.broke_at = None  # a state from before the break (or plugged in by hand)
         else:
             self.disconnect(cid)
         self.history = deque([0.0] * self.spec.filter_steps, maxlen=self.spec.filter_steps)
         self.pull = 0.0
-        self.last = self._signature(cid)
+        self.last = sig
+
+    def _remember(self, sig: tuple, record: dict) -> None:
+        self.saved[sig] = record
+        self.saved.move_to_end(sig)
+        while len(self.saved) > JOINT_MEMORY:
+            self.saved.popitem(last=False)
+
+    def snapshot(self, cid: int) -> dict:
+        """The joint's state now, to save beside a simulator state (JSON-safe): connected, the step
+        it broke at, the pull filter, and the signature it is recognised by after a restore. Also
+        remembered, so restoring that simulator state in this client brings it back."""
+        sig = self._signature(cid)
+        record = dict(
+            connected=self.connected,
+            broke_at=self.broke_at,
+            history=[float(v) for v in self.history],
+            pull=float(self.pull),
+            signature=[float(v) for v in sig] if all(math.isfinite(v) for v in sig) else None,
+        )
+        self._remember(sig, record)
+        return record
+
+    def apply(self, cid: int, record: dict, sig: tuple | None = None) -> None:
+        """Put the joint in a saved state (:meth:`snapshot`), the simulator already restored to the
+        state it was saved with. A connected joint is re-created at its seat pose (the constraint it
+        had), wherever the child is; a broken or free one is removed."""
+        self.disconnect(cid)
+        if record["connected"]:
+            self.connect(cid)
+        self.broke_at = record.get("broke_at")
+        n = self.spec.filter_steps
+        history = [float(v) for v in record.get("history", [])][-n:]
+        self.history = deque([0.0] * (n - len(history)) + history, maxlen=n)
+        self.pull = float(record.get("pull", 0.0))
+        self.last = self._signature(cid) if sig is None else sig
+        self._remember(self.last, record)
 
     def before_step(self, cid: int) -> None:
         if self.last is None or self._signature(cid) != self.last:
@@ -569,6 +628,31 @@ class LoadedWorld:
     def broken(self) -> dict[str, int | None]:
         """'child/name' -> the step count at which a pull broke it, None while it was not."""
         return {k: b.broke_at for k, b in self.breakables.items()}
+
+    def joint_states(self) -> dict[str, dict]:
+        """The break-away joints' state now ('child/name' -> :meth:`Breakable.snapshot`), to keep with
+        a simulator state saved now (``p.saveState`` / ``p.saveBullet``, which drop constraints).
+        Restoring that state in this client then restores these by themselves (before the next
+        step); in another client, pass them to :meth:`restore_joint_states` after restoring."""
+        return {k: b.snapshot(self.client) for k, b in self.breakables.items()}
+
+    def restore_joint_states(self, records: dict[str, dict]) -> None:
+        """Right after restoring a simulator state: the joints saved with it (:meth:`joint_states`).
+        A record whose signature does not match the restored state (it belongs to another state),
+        or a joint without a record, falls back to :meth:`Breakable.sync`."""
+        for key, b in self.breakables.items():
+            record = records.get(key)
+            sig = b._signature(self.client)
+            want = None if record is None else record.get("signature")
+            if want is not None and len(want) == len(sig) and np.allclose(want, sig, rtol=0.0, atol=1e-9):
+                b.apply(self.client, record, sig)
+            else:
+                b.sync(self.client)
+
+    def save_state(self) -> int:
+        """``p.saveState`` with the break-away joints remembered (see :meth:`joint_states`)."""
+        self.joint_states()
+        return p.saveState(physicsClientId=self.client)
 
 
 def apply_springs(lw: LoadedWorld) -> None:
@@ -678,6 +762,7 @@ def build_world(
             )
     for b in lw.breakables.values():
         b.sync(client)
+    lw.joint_states()  # remembered: a state saved now (as loaded) restores them
     if robot:
         from pwtf.sim.robot import Franka
 
@@ -747,12 +832,58 @@ def settle(lw: LoadedWorld, max_steps: int = 960, tol: float = 1e-3) -> dict:
         for n, b in lw.bodies.items()
     }
     pen = [-c[8] for c in p.getContactPoints(physicsClientId=lw.client)]
+    lw.joint_states()  # remembered: the settled state saved next (the twin's state_id) restores them
     return {
         "steps": steps,
         "displacement_mm": disp,
         "displacement_mm_max": max(disp.values(), default=0.0),
         "penetration_mm_max": 1000 * max(pen + [0.0]),
     }
+
+
+def joints_path(state_file: str | Path) -> Path:
+    """Where the break-away joints of a saved ``.bullet`` state live: beside it (:data:`JOINTS_SUFFIX`)."""
+    state_file = Path(state_file)
+    return state_file.with_name(state_file.name + JOINTS_SUFFIX)
+
+
+def save_joint_states(lw: LoadedWorld, state_file: str | Path) -> Path | None:
+    """Write the break-away joints' state beside ``state_file`` (call with the simulator in the state
+    being saved there; before the ``.bullet`` file is replaced, so a reader never pairs a new state
+    with old joints). None (and a stale file removed) when the world has no break-away joints."""
+    from pwtf.io import write_json
+
+    path = joints_path(state_file)
+    if not lw.breakables:
+        path.unlink(missing_ok=True)
+        return None
+    return write_json(path, {"version": 1, "joints": lw.joint_states()}, stage="sim")
+
+
+def load_joint_states(lw: LoadedWorld, state_file: str | Path) -> bool:
+    """Right after ``p.restoreState(fileName=state_file)``: restore the joints saved beside it
+    (:func:`save_joint_states`). Without that file (an old state) each joint is re-derived from
+    geometry (:meth:`Breakable.sync`). Returns whether saved joints were found."""
+    from pwtf.io import read_json
+
+    path = joints_path(state_file)
+    if not lw.breakables:
+        return False
+    if not path.is_file():
+        for b in lw.breakables.values():
+            b.sync(lw.client)
+        return False
+    data = read_json(path, stage="sim")
+    if not isinstance(data, dict) or not isinstance(data.get("joints"), dict):
+        raise StageError("sim", "joint state file is not {version, joints}", path, "save the state again")
+    lw.restore_joint_states(data["joints"])
+    return True
+
+
+def restore_state_file(lw: LoadedWorld, state_file: str | Path) -> None:
+    """``p.restoreState(fileName=...)`` and the break-away joints saved beside it."""
+    p.restoreState(fileName=str(state_file), physicsClientId=lw.client)
+    load_joint_states(lw, state_file)
 
 
 def update_poses(lw: LoadedWorld) -> None:

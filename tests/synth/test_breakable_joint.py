@@ -179,3 +179,98 @@ def test_restored_states_and_reset_poses_rederive_the_joint(tmp_path, client):
     assert not b.connected
     pos = p.getBasePositionAndOrientation(body, physicsClientId=client)[0]
     assert np.hypot(pos[0] - 0.3, pos[1] - 0.3) < 0.01
+
+
+def nudge_sideways(lw, mm=2.5):
+    """One step of a sideways push just above what the joint can hold: the plug is still connected
+    but ~``mm`` off its seat (a state saved mid-push, as after a planning step that pressed on it)."""
+    b = lw.breakables["plug/socket"]
+    over = 0.05 * mm * 1e-3 / W.TIME_STEP**2  # mass * offset / dt^2: the excess force for one step
+    push(lw, [W.MAX_FORCE_FACTOR * b.spec.break_force + over, 0.0, 0.0], 1)
+    dist, _ = b.seat_error(lw.client)
+    assert b.connected and 0.7 * mm * 1e-3 < dist < 1.5 * mm * 1e-3, dist
+    return dist
+
+
+def pull_trajectory(lw, force=9.0, steps=120) -> np.ndarray:
+    out = []
+    for _ in range(steps):
+        push(lw, [0.0, 0.0, force], 1)
+        out.append(p.getBasePositionAndOrientation(lw.bodies["plug"], physicsClientId=lw.client)[0])
+    return np.asarray(out)
+
+
+def test_a_pushed_joint_is_restored_connected_not_guessed_from_its_distance(tmp_path, client):
+    """Issue: with the seat tolerance (1 mm) deciding after a restore, a plug saved 2.5 mm off its
+    seat mid-push came back free and a 9 N pull (below the 10 N break force) took it out."""
+    lw = W.build_world(world(tmp_path), client, base_dir=tmp_path)
+    b = lw.breakables["plug/socket"]
+    lw.step(10)
+    assert nudge_sideways(lw) > W.SEAT_TOLERANCE[0]
+    sid = lw.save_state()
+    state = tmp_path / "pushed.bullet"
+    W.save_joint_states(lw, state)
+    p.saveBullet(str(state), physicsClientId=client)
+    ref = pull_trajectory(lw)  # what the simulation does without a save and restore
+    assert b.connected and b.seat_error(client)[0] < 1e-4
+    push(lw, [0.0, 0.0, 15.0], 30, until_broken=True)
+    assert not b.connected
+    # Restored in the same client: connected again, and the pull gives the same motion.
+    p.restoreState(stateId=sid, physicsClientId=client)
+    again = pull_trajectory(lw)
+    assert b.connected and b.broke_at is None
+    np.testing.assert_allclose(again, ref, atol=1e-9)
+    # Restored from the file in a fresh client (a rollout worker): the same.
+    fresh = W.new_client()
+    try:
+        lw2 = W.build_world(world(tmp_path), fresh, base_dir=tmp_path)
+        W.restore_state_file(lw2, state)
+        b2 = lw2.breakables["plug/socket"]
+        assert b2.connected
+        np.testing.assert_allclose(pull_trajectory(lw2), ref, atol=1e-9)
+        assert b2.connected and b2.broke_at is None and lw2.broken() == {"plug/socket": None}
+    finally:
+        p.disconnect(fresh)
+
+
+def test_a_broken_joint_is_restored_broken_even_near_its_seat(tmp_path, client):
+    lw = W.build_world(world(tmp_path), client, base_dir=tmp_path)
+    b = lw.breakables["plug/socket"]
+    lw.step(10)
+    push(lw, [0.0, 0.0, 12.0], 30, until_broken=True)
+    at = b.broke_at
+    assert not b.connected and b.seat_error(client)[0] < W.SEAT_TOLERANCE[0]  # just out: still "seated"
+    sid = lw.save_state()
+    state = tmp_path / "broken.bullet"
+    W.save_joint_states(lw, state)
+    p.saveBullet(str(state), physicsClientId=client)
+    p.restoreState(stateId=sid, physicsClientId=client)
+    lw.step(1)
+    assert not b.connected and b.broke_at == at
+    fresh = W.new_client()
+    try:
+        lw2 = W.build_world(world(tmp_path), fresh, base_dir=tmp_path)
+        W.restore_state_file(lw2, state)
+        push(lw2, [0.0, 0.0, 1.0], 60)  # 1 N lifts the free plug
+        assert not lw2.breakables["plug/socket"].connected and lw2.broken() == {"plug/socket": at}
+        assert plug_z(lw2) > 0.12 + 0.005
+    finally:
+        p.disconnect(fresh)
+
+
+def test_joint_records_of_another_state_or_none_fall_back_to_the_seat(tmp_path, client):
+    lw = W.build_world(world(tmp_path), client, base_dir=tmp_path)
+    lw.step(10)
+    seated = tmp_path / "seated.bullet"
+    p.saveBullet(str(seated), physicsClientId=client)  # saved without its joints (an old state file)
+    nudge_sideways(lw)
+    W.save_joint_states(lw, tmp_path / "pushed.bullet")
+    push(lw, [0.0, 0.0, 15.0], 30, until_broken=True)
+    b = lw.breakables["plug/socket"]
+    W.restore_state_file(lw, seated)  # no joints file: seated, so connected
+    assert b.connected
+    # The pushed state's record does not describe the seated state: ignored, seated decides.
+    W.joints_path(seated).write_text(W.joints_path(tmp_path / "pushed.bullet").read_text())
+    push(lw, [0.0, 0.0, 15.0], 30, until_broken=True)
+    W.restore_state_file(lw, seated)
+    assert b.connected and b.broke_at is None
