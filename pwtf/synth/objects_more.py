@@ -379,8 +379,8 @@ def place_bars(base: WorldObject, bars: list[WorldObject], info: dict) -> None:
 PLUG_BREAK_FORCE = 15.0
 """Pull (N) out of the socket at which the charger comes out. ~25x the charger's weight (0.04-0.07
 kg), so neither gravity nor a finger brushing it unseats it, and well under what a Franka grasp
-holds: the fingertips' friction (2.0 x the charger's 0.7-0.9) under the score stage's
-force-stopped 20 N grasp holds ~2 x 20 x 1.4 = 56 N (the planner's 40 N grasp twice that).
+holds: the fingertips' friction (2.0 x the charger's 0.7-0.9) under a force-stopped 20 N grasp holds
+~2 x 20 x 1.4 = 56 N, and the score stage grasps with the planner's force (40 N by default), twice that.
 Wall sockets need roughly 10-40 N to withdraw a plug."""
 
 SEAT_GAP = 0.0005

@@ -5,10 +5,12 @@ breakable joint to the strip (:class:`pwtf.schemas.BreakableJoint` in world.json
 :class:`pwtf.synth.world.Breakable`): a fixed connection that gives way once the pull out of the
 socket (along the strip's up axis, averaged over 8 simulation steps) exceeds
 :data:`pwtf.synth.objects_more.PLUG_BREAK_FORCE` (15 N). Gravity, pushes into the socket or
-sideways, and brief contact spikes do not unplug it; a grasp pulling up does (a Franka grasp holds
-~60 N at the score stage's 20 N finger force, measured). Once out it stays out: dropped back into
-the recess it is not plugged in again. :meth:`pwtf.synth.world.LoadedWorld.broken` gives the step
-at which it broke. The ground-truth twin carries the same joint.
+sideways, and brief contact spikes do not unplug it; a grasp pulling up does. The score stage grasps
+with the planner's finger force (:attr:`pwtf.sim.actions.ActionConfig.finger_force`, 40 N by
+default), as the twin's rollouts do; a Franka grasp held ~60 N already at 20 N (measured), well
+above the break force. Once out it stays out: dropped back into the recess it is not plugged in
+again. :meth:`pwtf.synth.world.LoadedWorld.broken` gives the step at which it broke. The
+ground-truth twin carries the same joint, and saved states carry its state (connected or broken).
 
 Success (unchanged by the joint): the charger is out of the socket by a distance, its core's bottom
 at least :data:`OUT_HEIGHT` above the strip's top, or the charger moved :data:`OUT_SIDE` sideways
