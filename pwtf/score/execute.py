@@ -749,6 +749,7 @@ def _goal_objects(world: World) -> list[str]:
 def _twin_states(tw, inp: Inputs, source: str, state_files: list[Path], cfg: ScoreConfig) -> list:
     """The twin's state (ground-truth names) after each plan step, without the ground-truth world."""
     from pwtf.plan.mpc import rename_state
+    from pwtf.synth import world as W
     from pwtf.tasks.state import capture
 
     out = []
@@ -757,7 +758,7 @@ def _twin_states(tw, inp: Inputs, source: str, state_files: list[Path], cfg: Sco
         p.restoreState(stateId=tw.state_id, physicsClientId=tw.client)
     for i, s in enumerate(inp.episode.steps):
         if source == "states":
-            p.restoreState(fileName=str(state_files[i]), physicsClientId=tw.client)
+            W.restore_state_file(tw.lw, state_files[i])  # with the break-away joints saved beside it
             p.performCollisionDetection(physicsClientId=tw.client)
         else:
             for r in np.flatnonzero(inp.plan_step == s.index):
@@ -893,7 +894,7 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
                 if last and cfg.settle_steps > 0 and len(rows):
                     gt_replay.hold(gt_targets[rows[-1]], k, cfg.settle_steps)
                 if source == "states":
-                    p.restoreState(fileName=str(state_files[run_steps.index(k)]), physicsClientId=tw.client)
+                    W.restore_state_file(tw.lw, state_files[run_steps.index(k)])
                     p.performCollisionDetection(physicsClientId=tw.client)
                 t_sim += time.perf_counter() - t1
                 gt_state = capture(lw)
@@ -901,8 +902,7 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
                 plan_step = steps_by_index[k]
                 gt_now = broken_joints(lw, sync=False)
                 twin_now = {
-                    _rename_joint(key, inp.names): at
-                    for key, at in broken_joints(tw.lw, sync=source == "states").items()
+                    _rename_joint(key, inp.names): at for key, at in broken_joints(tw.lw, sync=False).items()
                 }
                 for key, at in gt_now.items():
                     if key not in result.broken:
