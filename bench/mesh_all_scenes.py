@@ -19,6 +19,9 @@ from ``conf/scene/<scene>.yaml`` and compares the task's objects' poses with the
 no longer matches the config's clicks (``conf/objects``), so its segmentation names the wrong
 thing or fails; the column ``layout`` says ``same`` or which task object moved and by how much.
 
+``--logs DIR`` reads the runner's per-call logs (``DIR/<scene>.*.log``, the stdout of each
+``dvc repro``) for the failing stage's own message (its ``[<stage>] ...`` line) in the failure list.
+
 ``--times`` reads runner logs' ``END <scene> rc=<rc> wall=<s>s [stages=a+b+...]`` lines: the exit
 status and wall time of each ``dvc repro --single-item <stage>@<scene> ...`` call; the column
 ``ran`` lists the stages whose outputs exist. Prints the table as Markdown (one row per scene,
@@ -87,6 +90,24 @@ def _worst(tm: dict, key: str):
     return max(vals) if key == "centroid_error_mm" else min(vals)
 
 
+def stage_errors(log_dir: Path | None, scene: str) -> list[str]:
+    """The ``[stage] ...`` messages printed before 'failed to reproduce' in a scene's newest failing log."""
+    if log_dir is None:
+        return []
+    out = []
+    # the newest log that has a failure: an older call's message may be out of date
+    for log in sorted(Path(log_dir).glob(f"{scene}.*.log"), key=lambda p: -p.stat().st_mtime):
+        if out:
+            break
+        last = None
+        for line in log.read_text(errors="replace").replace("\r", "\n").splitlines():
+            if line.startswith("["):
+                last = line.strip()
+            elif line.startswith("ERROR: failed to reproduce") and last:
+                out.append(last)
+    return out
+
+
 def layout_change(ws: Path, scene: str) -> str:
     """'same', or the task objects whose cached pose differs from the current code's layout."""
     import tempfile
@@ -132,10 +153,10 @@ def scene_row(ws: Path, scene: str, times: dict, targets: dict) -> dict:
     for st, (rc, _) in last.items():
         if rc:
             # dvc repro stops at the first failing stage: the first of the call without outputs
-            todo = [x for x in st.split("+") if x not in row["ran"]]
-            where = f"{todo[0]} failed" if todo else "failed"
-            row["fail"].append(f"{where} (dvc repro rc={rc})")
-    row["rc"] = max((rc for rc, _ in last.values()), default=None)
+            todo = [x for x in st.split("+") if x in STAGES and x not in row["ran"]]
+            if todo:  # else a later call produced every stage of this one: no longer failing
+                row["fail"].append(f"{todo[0]} failed (dvc repro rc={rc})")
+    row["rc"] = max((rc for rc, _ in last.values()), default=None) if row["fail"] or not last else 0
     row["wall"] = sum(w for _, w in last.values()) if last else None
     sp = _json(d / "splat" / scene / "metrics.json")
     me = _json(d / "mesh" / scene / "metrics.json")
@@ -229,6 +250,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="write the Markdown here")
     ap.add_argument("--note", default="", help="text put above the table (date, machine, load)")
     ap.add_argument("--times", nargs="*", type=Path, default=[], help="runner logs with END lines")
+    ap.add_argument("--logs", type=Path, default=None, help="folder of per-call dvc repro logs")
     ap.add_argument("--layouts", action="store_true", help="compare cached layouts with the current code's")
     ap.add_argument("--psnr", type=float, default=TARGETS["psnr"], help="held-out PSNR target (dB, >=)")
     ap.add_argument(
@@ -280,7 +302,10 @@ def main(argv=None) -> int:
     if not_run:
         parts += ["", f"Not run yet ({len(not_run)}): {', '.join(not_run)}."]
     if fails:
-        parts += ["", "Failed:"] + [f"- {r['scene']}: {'; '.join(r['fail'])}" for r in fails]
+        parts += ["", "Failed:"]
+        for r in fails:
+            errs = stage_errors(args.logs, r["scene"])
+            parts.append(f"- {r['scene']}: {'; '.join(r['fail'])}" + "".join(f"; `{e}`" for e in errs))
     if misses:
         counts = {
             k: sum(any(m.startswith(k) for m in r["miss"]) for r in misses)
