@@ -751,7 +751,7 @@ def main(argv: Iterable[str] | None = None) -> int:
     )
     ap.add_argument("--dry-run", action="store_true", help="list the trials and exit")
     ap.add_argument(
-        "--until", default=None, metavar="HH:MM", help="start no trial after this UTC time (today)"
+        "--until", default=None, metavar="HH:MM", help="start no trial after the next such UTC time"
     )
     ap.add_argument(
         "--from-records",
@@ -776,7 +776,10 @@ def main(argv: Iterable[str] | None = None) -> int:
 
         hh, mm = map(int, args.until.split(":"))
         now = dt.datetime.now(dt.UTC)
-        until = now.replace(hour=hh, minute=mm, second=0, microsecond=0).timestamp()
+        at = now.replace(hour=hh, minute=mm, second=0, microsecond=0)
+        if at <= now:  # the next such time: 00:45 given at 23:30 means after midnight
+            at += dt.timedelta(days=1)
+        until = at.timestamp()
     try:
         if args.dry_run:
             specs = trial_specs(PROTOCOLS[args.protocol], args.task, args.scene, args.methods, args.seeds)
