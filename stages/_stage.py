@@ -6,10 +6,18 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable
+from pathlib import Path
 
-from pwtf.config import load_stage_config, project_root
-from pwtf.io import StageError
-from pwtf.paths import ScenePaths
+# `python stages/<stage>.py` puts stages/ first on sys.path, so an installed pwtf (an editable install
+# of another clone sharing the venv, say) would win over this checkout's: a stage must run the code
+# DVC hashed as its dependency, so this checkout's root goes first.
+_ROOT = str(Path(__file__).resolve().parents[1])
+if _ROOT not in sys.path[:2]:
+    sys.path.insert(1, _ROOT)
+
+from pwtf.config import load_stage_config, project_root  # noqa: E402
+from pwtf.io import StageError  # noqa: E402
+from pwtf.paths import ScenePaths  # noqa: E402
 
 
 def run(stage: str, body: Callable, doc: str | None = None, argv=None) -> int:

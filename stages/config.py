@@ -9,13 +9,17 @@ key (including one reached through interpolation) re-runs exactly the stages tha
 import argparse
 import sys
 
+import _stage  # noqa: F401  (this checkout's pwtf first on sys.path)
+
 from pwtf.config import write_stage_configs
 from pwtf.io import StageError
 from pwtf.paths import ScenePaths
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("scene")
     args = parser.parse_args(argv)
     paths = ScenePaths(args.scene)
