@@ -13,11 +13,13 @@ them); the ``ci`` profile is not held to them by design (160 px, 300 steps) but 
 same way. The twin columns are the worst movable object's F-score@5 mm, volumetric IoU and
 centroid error, as ``twin_metrics`` reports them (``targets.*.worst_movable``).
 
-``--layouts`` regenerates each scene's world with the importable ``pwtf.synth`` (the current code)
-from ``conf/scene/<scene>.yaml`` and compares the task's objects' poses with the workspace's cached
-``data/scenes/<scene>/gt/world.json``: a scan made by older code whose layout has since changed
-no longer matches the config's clicks (``conf/objects``), so its segmentation names the wrong
-thing or fails; the column ``layout`` says ``same`` or which task object moved and by how much.
+``--layouts`` regenerates each scene's world the way ``python -m pwtf.segment.scene_objects`` does
+when it writes the clicks of ``conf/objects/<scene>.yaml`` (task, seed and distractors from
+``conf/scene/<scene>.yaml``, every other scene setting at its default: a 4 cm chessboard) and
+compares the task's objects' poses with the workspace's cached ``data/scenes/<scene>/gt/world.json``.
+A scan whose layout differs (the ``ci`` profile's 5 cm board, ``scan.board_square_m``, changes the
+keep-out area and so the layout) does not match its clicks, and its segmentation may name the
+wrong thing or fail; the column ``click layout`` says ``same`` or which task object moved by how much.
 
 ``--logs DIR`` reads the runner's per-call logs (``DIR/<scene>.*.log``, the stdout of each
 ``dvc repro``) for the failing stage's own message (its ``[<stage>] ...`` line) in the failure list.
@@ -109,7 +111,7 @@ def stage_errors(log_dir: Path | None, scene: str) -> list[str]:
 
 
 def layout_change(ws: Path, scene: str) -> str:
-    """'same', or the task objects whose cached pose differs from the current code's layout."""
+    """'same', or the task objects whose cached pose differs from the layout the clicks were written for."""
     import tempfile
 
     from pwtf.synth.scene import SceneConfig, generate_world
@@ -211,7 +213,7 @@ def table(rows: list[dict]) -> str:
     layouts = any("layout" in r for r in rows)
     head = (
         ["scene", "profile"]
-        + (["layout"] if layouts else [])
+        + (["click layout"] if layouts else [])
         + ["ran", "rc"]
         + [c[1] for c in COLUMNS]
         + ["misses (PSNR / depth / chamfer)"]
@@ -251,7 +253,7 @@ def main(argv=None) -> int:
     ap.add_argument("--note", default="", help="text put above the table (date, machine, load)")
     ap.add_argument("--times", nargs="*", type=Path, default=[], help="runner logs with END lines")
     ap.add_argument("--logs", type=Path, default=None, help="folder of per-call dvc repro logs")
-    ap.add_argument("--layouts", action="store_true", help="compare cached layouts with the current code's")
+    ap.add_argument("--layouts", action="store_true", help="compare cached layouts with the clicks' layouts")
     ap.add_argument("--psnr", type=float, default=TARGETS["psnr"], help="held-out PSNR target (dB, >=)")
     ap.add_argument(
         "--depth", type=float, default=TARGETS["depth"], help="median depth error target (mm, <=)"
