@@ -154,10 +154,18 @@ def scene_row(ws: Path, scene: str, times: dict, targets: dict) -> dict:
         last[st] = (rc, wall)
     for st, (rc, _) in last.items():
         if rc:
-            # dvc repro stops at the first failing stage: the first of the call without outputs
-            todo = [x for x in st.split("+") if x in STAGES and x not in row["ran"]]
-            if todo:  # else a later call produced every stage of this one: no longer failing
-                row["fail"].append(f"{todo[0]} failed (dvc repro rc={rc})")
+            # dvc repro stops at the first failing stage: the first one up to the call's last
+            # target (in pipeline order) without outputs; twin_gt needs only the scan
+            asked = [x for x in st.split("+") if x in STAGES]
+            chain = (
+                ["twin_gt"]
+                if asked == ["twin_gt"]
+                else STAGES[: max(map(STAGES.index, asked), default=-1) + 1]
+            )
+            todo = [x for x in chain if x not in row["ran"]]
+            msg = f"{todo[0]} failed (dvc repro rc={rc})" if todo else None
+            if msg and msg not in row["fail"]:  # else a later call produced them: no longer failing
+                row["fail"].append(msg)
     row["rc"] = max((rc for rc, _ in last.values()), default=None) if row["fail"] or not last else 0
     row["wall"] = sum(w for _, w in last.values()) if last else None
     sp = _json(d / "splat" / scene / "metrics.json")
