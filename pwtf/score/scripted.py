@@ -155,7 +155,6 @@ def noop_policy(steps: int = 2) -> Policy:
 def cucumber_basket_policy(world) -> Policy:
     """Scripted pick and place in 7-D actions: over the cucumber with the fingers across it, down,
     close, up, over the basket (turned along it), down, open, up; None when done."""
-    import math
 
     from pwtf.tasks.cucumber_basket import _grasp_yaw, _yaw
 
@@ -187,26 +186,7 @@ def cucumber_basket_policy(world) -> Policy:
             (None, None, 0.0),
             ((bx, by, rim + 0.15), place_yaw, 0.0),
         ]
-        while st["phase"] < len(phases):
-            target, yaw, finger = phases[st["phase"]]
-            if target is None:  # one action in place to close or open the fingers
-                if not st["waited"]:
-                    st["waited"] = True
-                    return [0.0] * 6 + [finger]
-                st["waited"] = False
-                st["phase"] += 1
-                continue
-            d = np.asarray(target) - ee
-            dyaw = math.remainder(yaw - ee_yaw, 2 * math.pi)
-            if np.linalg.norm(d) < 0.008 and abs(dyaw) < 0.03:
-                st["phase"] += 1
-                continue
-            a = np.zeros(7)
-            a[:3] = np.clip(d, -ACTION_SCALE[:3], ACTION_SCALE[:3])
-            a[5] = float(np.clip(dyaw, -ACTION_SCALE[5], ACTION_SCALE[5]))
-            a[6] = finger
-            return a.tolist()
-        return None
+        return _next_phase_action(st, phases, ee, ee_yaw, tol_m=0.008)
 
     return policy
 
@@ -214,7 +194,6 @@ def cucumber_basket_policy(world) -> Policy:
 def unplug_charger_policy(world) -> Policy:
     """Scripted unplugging in 7-D actions: over the charger with the fingers across its narrow side,
     down to its grip height, close, pull straight up 8 cm; None when done."""
-    import math
 
     from pwtf.tasks.more_common import carry_yaws, yaw_of
 
@@ -230,30 +209,40 @@ def unplug_charger_policy(world) -> Policy:
             st["at"] = (c.position[0], c.position[1], c.position[2] + goal["grip_height"], yaw)
         x, y, gz, yaw = st["at"]
         phases = [
-            ((x, y, gz + 0.10), 0.0),
-            ((x, y, gz), 0.0),
-            (None, 1.0),
-            ((x, y, gz + 0.08), 1.0),
+            ((x, y, gz + 0.10), yaw, 0.0),
+            ((x, y, gz), yaw, 0.0),
+            (None, None, 1.0),
+            ((x, y, gz + 0.08), yaw, 1.0),
         ]
-        while st["phase"] < len(phases):
-            target, finger = phases[st["phase"]]
-            if target is None:  # one action in place to close the fingers
-                if not st["waited"]:
-                    st["waited"] = True
-                    return [0.0] * 6 + [finger]
-                st["waited"] = False
-                st["phase"] += 1
-                continue
-            d = np.asarray(target) - ee
-            dyaw = math.remainder(yaw - ee_yaw, 2 * math.pi)
-            if np.linalg.norm(d) < 0.006 and abs(dyaw) < 0.03:
-                st["phase"] += 1
-                continue
-            a = np.zeros(7)
-            a[:3] = np.clip(d, -ACTION_SCALE[:3], ACTION_SCALE[:3])
-            a[5] = float(np.clip(dyaw, -ACTION_SCALE[5], ACTION_SCALE[5]))
-            a[6] = finger
-            return a.tolist()
-        return None
+        return _next_phase_action(st, phases, ee, ee_yaw, tol_m=0.006)
 
     return policy
+
+
+def _next_phase_action(st: dict, phases: list, ee, ee_yaw: float, tol_m: float) -> list[float] | None:
+    """The action towards the current phase of a scripted policy: phases are (target, yaw, finger),
+    a None target is one action in place that closes or opens the fingers; a phase is done within
+    ``tol_m`` and 0.03 rad. ``st`` ("phase", "waited") carries the progress between calls; None when
+    every phase is done."""
+    import math
+
+    while st["phase"] < len(phases):
+        target, yaw, finger = phases[st["phase"]]
+        if target is None:
+            if not st["waited"]:
+                st["waited"] = True
+                return [0.0] * 6 + [finger]
+            st["waited"] = False
+            st["phase"] += 1
+            continue
+        d = np.asarray(target) - ee
+        dyaw = math.remainder(yaw - ee_yaw, 2 * math.pi)
+        if np.linalg.norm(d) < tol_m and abs(dyaw) < 0.03:
+            st["phase"] += 1
+            continue
+        a = np.zeros(7)
+        a[:3] = np.clip(d, -ACTION_SCALE[:3], ACTION_SCALE[:3])
+        a[5] = float(np.clip(dyaw, -ACTION_SCALE[5], ACTION_SCALE[5]))
+        a[6] = finger
+        return a.tolist()
+    return None
