@@ -328,10 +328,9 @@ def main(argv=None) -> int:
     text = "\n".join(parts).replace("\n\n\n", "\n\n") + "\n"
     print(text)
     if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = args.out.with_suffix(args.out.suffix + ".tmp")
-        tmp.write_text(text)
-        tmp.replace(args.out)
+        from pwtf.io import write_text
+
+        write_text(args.out, text, stage="bench")
     return 1 if fails else 0
 
 
