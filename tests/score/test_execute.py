@@ -245,42 +245,6 @@ def test_closing_fingers_stop_at_the_force_threshold(tmp_path_factory):
         p.disconnect(cid)
 
 
-def test_a_latched_grasp_keeps_squeezing_while_waiting(tmp_path_factory):
-    """Issue 8: the sponge (clean_up) grasp latched at the contact width went slack within a few
-    rows (about 1 N left of 15 N) and the sponge was lost; the real Franka grasp keeps its force."""
-    import numpy as np
-    import pybullet as p
-
-    from pwtf.score.execute import Replayer
-    from pwtf.sim.robot import ARM, FINGER_OPEN, down_quat
-    from pwtf.synth import world as W
-    from pwtf.tasks.state import capture
-    from pwtf.twin.fixtures import cached_gt_twin
-
-    world_json, _ = cached_gt_twin("clean_up", 0, tmp_path_factory)
-    cid = W.new_client()
-    try:
-        lw = W.build_world(world_json, cid, robot=True)
-        W.settle(lw)
-        s = capture(lw).objects["sponge"]
-        quat = down_quat(p.getEulerFromQuaternion(s.quaternion)[2])
-        q = lw.robot.ik((s.position[0], s.position[1], max(s.position[2], 0.018)), quat)
-        for j in ARM:  # test setup only: put the open gripper around the sponge
-            p.resetJointState(lw.robot.body, j, q[j], physicsClientId=cid)
-        cfg = ScoreConfig(grasp_force=15.0)
-        rep = Replayer(lw, cfg, force_stop=True)
-        for _ in range(20):
-            rep.step(np.r_[q, FINGER_OPEN, FINGER_OPEN], 0)
-        for _ in range(120):  # close, then wait with the 'closed' command
-            rep.step(np.r_[q, 0.0, 0.0], 1)
-        assert len(rep.grasps) == 1
-        forces = rep._finger_contact_force()
-        assert min(forces) > 0.8 * cfg.grasp_force, forces  # still squeezing with the grasp force
-        assert max(forces) < 1.5 * cfg.grasp_force, forces  # with the grasp force, not the motor's
-    finally:
-        p.disconnect(cid)
-
-
 def test_pipeline_layout_finds_twin_method_and_stage_metrics(spacebar_twin, episodes, tmp_path):
     """data/episodes/<scene>/<method>/ + data/twin_gt/<scene>/: the twin, the method and the other
     stages' metrics are found from the folders."""

@@ -36,6 +36,17 @@ def _grasp_sponge(world_json, force_stop: bool, cfg: ScoreConfig):
         p.disconnect(cid)
 
 
+def test_a_latched_grasp_keeps_squeezing_while_waiting(tmp_path_factory):
+    """Issue 8: the sponge (clean_up) grasp latched at the contact width went slack within a few
+    rows (about 1 N left of 15 N) and the sponge was lost; the real Franka grasp keeps its force."""
+    world_json, _ = cached_gt_twin("clean_up", 0, tmp_path_factory)
+    cfg = ScoreConfig(grasp_force=15.0)
+    _, forces, grasps = _grasp_sponge(world_json, True, cfg)  # close, then wait with 'closed'
+    assert len(grasps) == 1
+    assert min(forces) > 0.8 * cfg.grasp_force, forces  # still squeezing with the grasp force
+    assert max(forces) < 1.5 * cfg.grasp_force, forces  # with the grasp force, not the motor's
+
+
 def test_replayed_grasp_squeezes_like_the_twins_rollout(tmp_path_factory):
     """clean_up_s0 (issue 8): the twin's rollouts squeeze with the planner's 40 N, the replay closed
     at 40 N and then held at 20 N: the sponge sat 5 mm looser in the fingers (width 0.052 vs 0.045 m)
