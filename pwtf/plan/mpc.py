@@ -149,7 +149,7 @@ def rename_state(state: SceneState, names: Mapping[str, str]) -> SceneState:
     return SceneState(
         objects={n(k): v for k, v in state.objects.items()},
         joints={j(k): v for k, v in state.joints.items()},
-        contacts=[Contact(*sorted((n(c.a), n(c.b))), c.force, c.penetration) for c in state.contacts],
+        contacts=[Contact(*sorted((n(c.a), n(c.b))), c.force, c.penetration, c.fingers) for c in state.contacts],
         robot=state.robot,
     )
 

@@ -11,6 +11,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import pybullet as p
 
+from pwtf.sim.robot import FINGERS
+
 
 @dataclass
 class ObjectState:
@@ -29,6 +31,9 @@ class Contact:
     """Summed normal force over the pair's contact points, newtons."""
     penetration: float
     """Deepest penetration among the pair's points, metres (0 when only touching)."""
+    fingers: int = 0
+    """For a pair with the robot: how many of its two finger links touch the other body (2 = the
+    body is pinched between them; a push with the hand or one fingertip gives 0 or 1)."""
 
 
 @dataclass
@@ -76,7 +81,9 @@ def capture(lw) -> SceneState:
         objects[name] = ObjectState(pos.tolist(), quat.tolist())
     joints = {key: float(p.getJointState(b, j, physicsClientId=cid)[0]) for key, (b, j) in lw.joints.items()}
     names = lw.names()
+    robot_body = lw.robot.body if lw.robot is not None else None
     pairs: dict[tuple[str, str], Contact] = {}
+    finger_links: dict[tuple[str, str], set[int]] = {}
     for c in p.getContactPoints(physicsClientId=cid):
         na, nb = names.get(c[1]), names.get(c[2])
         if na is None or nb is None or na == nb:
@@ -85,5 +92,10 @@ def capture(lw) -> SceneState:
         ct = pairs.setdefault((a, b), Contact(a, b, 0.0, 0.0))
         ct.force += float(c[9])
         ct.penetration = max(ct.penetration, float(-c[8]))
+        robot_link = c[3] if c[1] == robot_body else c[4] if c[2] == robot_body else None
+        if robot_link in FINGERS:
+            finger_links.setdefault((a, b), set()).add(robot_link)
+    for key, links in finger_links.items():
+        pairs[key].fingers = len(links)
     robot = lw.robot.state() if lw.robot is not None else None
     return SceneState(objects=objects, joints=joints, contacts=list(pairs.values()), robot=robot)
