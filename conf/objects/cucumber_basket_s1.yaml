@@ -2,22 +2,37 @@
 # What the user says about cucumber_basket_s1's objects (pwtf/segment/scene_objects.py): the task's
 # objects by name, which stay put, what they are made of, which parts move on a joint, and one
 # click on each (a table-frame point, metres) that names the nearest segmented candidate when the
-# naming critic declines. Written from the synthetic layout by
-# `python -m pwtf.segment.scene_objects` (a stand-in for a user's clicks).
+# naming critic declines. Written from the synthetic layouts by
+# `python -m pwtf.segment.scene_objects` (a stand-in for a user's clicks): one set per layout
+# (segment.layouts; the chessboard's squares move the layout), picked by the composed boards.
 segment:
   movable:
   - cucumber
   targets:
   - basket
-  points:
-    cucumber:
-    - 0.741
-    - 0.1252
-    - 0.0195
-    basket:
-    - 0.4948
-    - 0.1077
-    - 0.0312
+  layout: board${scene.board.square_m}_scan${scan.board_square_m}
+  layouts:
+    board0.04_scan0.05:
+      points:
+        cucumber:
+        - 0.741
+        - 0.1252
+        - 0.0195
+        basket:
+        - 0.541
+        - -0.02
+        - 0.0312
+    board0.04_scan0.0:
+      points:
+        cucumber:
+        - 0.741
+        - 0.1252
+        - 0.0195
+        basket:
+        - 0.4948
+        - 0.1077
+        - 0.0312
+  points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:
     materials:

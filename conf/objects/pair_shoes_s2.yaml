@@ -2,8 +2,9 @@
 # What the user says about pair_shoes_s2's objects (pwtf/segment/scene_objects.py): the task's
 # objects by name, which stay put, what they are made of, which parts move on a joint, and one
 # click on each (a table-frame point, metres) that names the nearest segmented candidate when the
-# naming critic declines. Written from the synthetic layout by
-# `python -m pwtf.segment.scene_objects` (a stand-in for a user's clicks).
+# naming critic declines. Written from the synthetic layouts by
+# `python -m pwtf.segment.scene_objects` (a stand-in for a user's clicks): one set per layout
+# (segment.layouts; the chessboard's squares move the layout), picked by the composed boards.
 segment:
   movable:
   - shoe_0_left
@@ -11,20 +12,42 @@ segment:
   - shoe_1_left
   - shoe_1_right
   targets: []
-  points:
-    shoe_0_left:
-    - 0.5115
-    - -0.1687
-    - 0.0235
-    shoe_0_right:
-    - 0.8016
-    - -0.0212
-    - 0.0235
-    shoe_1_left:
-    - 0.6719
-    - 0.1481
-    - 0.0235
-    shoe_1_right:
-    - 0.4997
-    - 0.0308
-    - 0.0235
+  layout: board${scene.board.square_m}_scan${scan.board_square_m}
+  layouts:
+    board0.04_scan0.05:
+      points:
+        shoe_0_left:
+        - 0.5114
+        - -0.1681
+        - 0.0235
+        shoe_0_right:
+        - 0.8011
+        - -0.021
+        - 0.0235
+        shoe_1_left:
+        - 0.6722
+        - 0.1483
+        - 0.0235
+        shoe_1_right:
+        - 0.4997
+        - 0.0307
+        - 0.0235
+    board0.04_scan0.0:
+      points:
+        shoe_0_left:
+        - 0.5115
+        - -0.1687
+        - 0.0235
+        shoe_0_right:
+        - 0.8016
+        - -0.0212
+        - 0.0235
+        shoe_1_left:
+        - 0.6719
+        - 0.1481
+        - 0.0235
+        shoe_1_right:
+        - 0.4997
+        - 0.0308
+        - 0.0235
+  points: ${segment.layouts[${segment.layout}].points}

@@ -2,8 +2,9 @@
 # What the user says about pair_shoes_s3's objects (pwtf/segment/scene_objects.py): the task's
 # objects by name, which stay put, what they are made of, which parts move on a joint, and one
 # click on each (a table-frame point, metres) that names the nearest segmented candidate when the
-# naming critic declines. Written from the synthetic layout by
-# `python -m pwtf.segment.scene_objects` (a stand-in for a user's clicks).
+# naming critic declines. Written from the synthetic layouts by
+# `python -m pwtf.segment.scene_objects` (a stand-in for a user's clicks): one set per layout
+# (segment.layouts; the chessboard's squares move the layout), picked by the composed boards.
 segment:
   movable:
   - shoe_0_left
@@ -11,20 +12,42 @@ segment:
   - shoe_1_left
   - shoe_1_right
   targets: []
-  points:
-    shoe_0_left:
-    - 0.4692
-    - -0.1741
-    - 0.0235
-    shoe_0_right:
-    - 0.6978
-    - -0.0774
-    - 0.0235
-    shoe_1_left:
-    - 0.5419
-    - 0.1638
-    - 0.0235
-    shoe_1_right:
-    - 0.6999
-    - 0.1695
-    - 0.0235
+  layout: board${scene.board.square_m}_scan${scan.board_square_m}
+  layouts:
+    board0.04_scan0.05:
+      points:
+        shoe_0_left:
+        - 0.4692
+        - -0.1741
+        - 0.0235
+        shoe_0_right:
+        - 0.6978
+        - -0.0774
+        - 0.0235
+        shoe_1_left:
+        - 0.5419
+        - 0.1638
+        - 0.0235
+        shoe_1_right:
+        - 0.6999
+        - 0.1695
+        - 0.0235
+    board0.04_scan0.0:
+      points:
+        shoe_0_left:
+        - 0.4692
+        - -0.1741
+        - 0.0235
+        shoe_0_right:
+        - 0.6978
+        - -0.0774
+        - 0.0235
+        shoe_1_left:
+        - 0.5419
+        - 0.1638
+        - 0.0235
+        shoe_1_right:
+        - 0.6999
+        - 0.1695
+        - 0.0235
+  points: ${segment.layouts[${segment.layout}].points}

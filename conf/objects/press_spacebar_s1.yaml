@@ -2,17 +2,38 @@
 # What the user says about press_spacebar_s1's objects (pwtf/segment/scene_objects.py): the task's
 # objects by name, which stay put, what they are made of, which parts move on a joint, and one
 # click on each (a table-frame point, metres) that names the nearest segmented candidate when the
-# naming critic declines. Written from the synthetic layout by
-# `python -m pwtf.segment.scene_objects` (a stand-in for a user's clicks).
+# naming critic declines. Written from the synthetic layouts by
+# `python -m pwtf.segment.scene_objects` (a stand-in for a user's clicks): one set per layout
+# (segment.layouts; the chessboard's squares move the layout), picked by the composed boards.
 segment:
   movable: []
   targets:
   - keyboard
-  points:
-    keyboard:
-    - 0.5721
-    - 0.0175
-    - 0.0155
+  layout: board${scene.board.square_m}_scan${scan.board_square_m}
+  layouts:
+    board0.04_scan0.05:
+      points:
+        keyboard:
+        - 0.6137
+        - 0.0244
+        - 0.0155
+      joints:
+        spacebar_joint:
+        - 0.6155
+        - -0.0211
+        - 0.031
+    board0.04_scan0.0:
+      points:
+        keyboard:
+        - 0.5721
+        - 0.0175
+        - 0.0155
+      joints:
+        spacebar_joint:
+        - 0.5711
+        - -0.028
+        - 0.031
+  points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:
     static:
@@ -21,10 +42,7 @@ twin:
       spacebar_joint:
         object: keyboard
         link: spacebar
-        point:
-        - 0.5711
-        - -0.028
-        - 0.031
+        point: ${segment.layouts[${segment.layout}].joints.spacebar_joint}
         size:
         - 0.1
         - 0.018

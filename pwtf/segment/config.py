@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 
 @dataclass
@@ -18,6 +19,13 @@ class SegmentConfig:
     points: dict[str, list[float]] = field(default_factory=dict)
     """name -> a 3-D point (table frame) on or near the object: names the candidate nearest to it
     instead of asking the critic. Tests fill it from the ground truth (an oracle, labelled so)."""
+    layout: str = ""
+    """Which entry of ``layouts`` the synthetic scenes' clicks come from: conf/objects sets it to
+    ``board${scene.board.square_m}_scan${scan.board_square_m}`` (the chessboard moves a synthetic
+    layout), and ``points`` to that entry's points by interpolation. Unused by the stage itself."""
+    layouts: dict[str, Any] = field(default_factory=dict)
+    """layout key -> {points: name -> click, joints: joint name -> click}, one per layout the
+    profiles make (written by :mod:`pwtf.segment.scene_objects`). Unused by the stage itself."""
     pixels: dict[str, list[float]] = field(default_factory=dict)
     """name -> [keyframe index, u, v]: a click in a keyframe of cameras.json; the ray through it
     hits the mesh at the point used as in ``points``."""

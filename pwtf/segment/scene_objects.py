@@ -15,7 +15,16 @@ generated layout (the centre of each object's bounding box): they stand in for a
 on the object, and they are plain config, so the stages still read no ground truth. A user's own
 capture writes the same keys by hand (or ``segment.pixels``: a click in a keyframe).
 
-    python -m pwtf.segment.scene_objects [conf_dir]      # regenerate conf/objects/*.yaml
+**One set of clicks per layout.** A synthetic layout depends on the chessboard the scan films
+(its squares set the board's keep-out area on the table): the ``ci`` profile's 5 cm board
+(``scan.board_square_m``) moves the objects of 16 of the 32 ``_s1``..``_s4`` scenes by up to 34 cm
+from the default 4 cm board's layout. So each file holds the clicks of every layout a profile in
+conf/profile makes (``segment.layouts``, keyed ``board<scene.board.square_m>_scan<scan.board_square_m>``),
+and ``segment.points`` / ``twin.build.joints.*.point`` are interpolations that pick the entry of
+the composed config's boards (``segment.layout``). A profile or override with a board no entry
+was written for fails at composition, naming the missing key: regenerate with this tool.
+
+    python -m pwtf.segment.scene_objects [conf_dir [scene ...]]   # regenerate conf/objects/*.yaml
 """
 
 from __future__ import annotations
@@ -25,6 +34,9 @@ import tempfile
 from pathlib import Path
 
 import yaml
+from tqdm import tqdm
+
+from pwtf.io import write_text
 
 # task -> (movable, targets, static). Names are the task's object names (as in its world.json).
 TASK_OBJECTS: dict[str, tuple[list[str], list[str], list[str]]] = {
@@ -73,31 +85,106 @@ HEADER = """# @package _global_
 # What the user says about {scene}'s objects (pwtf/segment/scene_objects.py): the task's
 # objects by name, which stay put, what they are made of, which parts move on a joint, and one
 # click on each (a table-frame point, metres) that names the nearest segmented candidate when the
-# naming critic declines. Written from the synthetic layout by
-# `python -m pwtf.segment.scene_objects` (a stand-in for a user's clicks).
+# naming critic declines. Written from the synthetic layouts by
+# `python -m pwtf.segment.scene_objects` (a stand-in for a user's clicks): one set per layout
+# (segment.layouts; the chessboard's squares move the layout), picked by the composed boards.
 """
 
+LAYOUT = "board${scene.board.square_m}_scan${scan.board_square_m}"
+"""``segment.layout``: the key of the layout the scan films, from the composed config's boards."""
+PICK = "${segment.layouts[${segment.layout}]}"
 
-def scene_objects(task: str, seed: int, distractors: int = 0) -> dict:
-    """The conf/objects entry of one synthetic scene (generates its layout in a temp folder)."""
+
+def layout_key(scene_board_m: float, scan_board_m: float) -> str:
+    """What :data:`LAYOUT` resolves to (OmegaConf writes the floats with ``str``)."""
+    return f"board{float(scene_board_m)}_scan{float(scan_board_m)}"
+
+
+def effective_board(scene_board_m: float, scan_board_m: float) -> float:
+    """The square size the scan stage builds the world with (pwtf.synth.scan.main: the scan's
+    ``board_square_m`` when set, else the scene's board)."""
+    return float(scan_board_m) if float(scan_board_m) > 0 else float(scene_board_m)
+
+
+def _profile_scan_board(conf_dir: Path, profile: str, seen=()) -> float:
+    """``scan.board_square_m`` a profile sets (following its ``defaults`` in conf/profile), else 0."""
+    data = yaml.safe_load((conf_dir / "profile" / f"{profile}.yaml").read_text()) or {}
+    value = (data.get("scan") or {}).get("board_square_m")
+    if value is not None:
+        return float(value)
+    for d in data.get("defaults", []) or []:
+        name = d if isinstance(d, str) else None
+        if (
+            name
+            and name not in ("_self_",) + tuple(seen)
+            and (conf_dir / "profile" / f"{name}.yaml").is_file()
+        ):
+            got = _profile_scan_board(conf_dir, name, seen + (profile,))
+            if got:
+                return got
+    return 0.0
+
+
+def layout_boards(conf_dir: Path, scene: dict) -> dict[str, float]:
+    """layout key -> the square size its world is built with, for every profile in conf/profile
+    (the scene's own board from its conf/scene file, default pwtf.config.BoardConfig)."""
+    from pwtf.config import BoardConfig
+
+    scene_board = float(((scene.get("board") or {}).get("square_m")) or BoardConfig().square_m)
+    out = {}
+    for path in sorted((conf_dir / "profile").glob("*.yaml")):
+        scan_board = _profile_scan_board(conf_dir, path.stem)
+        out[layout_key(scene_board, scan_board)] = effective_board(scene_board, scan_board)
+    return out
+
+
+def layout_clicks(task: str, seed: int, distractors: int = 0, board_square_m: float = 0.04) -> dict:
+    """{'points': name -> click, 'joints': joint -> click} of one generated layout (temp folder)."""
     from pwtf.segment.naming import oracle_points
     from pwtf.synth.scene import SceneConfig, generate_world
 
-    movable, targets, static = TASK_OBJECTS[task]
+    movable, targets, _ = TASK_OBJECTS[task]
+    cfg = SceneConfig(task=task, seed=seed, distractors=distractors, board_square_m=float(board_square_m))
     with tempfile.TemporaryDirectory() as td:
-        generate_world(SceneConfig(task=task, seed=seed, distractors=distractors), Path(td))
+        generate_world(cfg, Path(td))
         points = oracle_points(Path(td) / "world.json")
         joints = _joint_clicks(task, Path(td) / "world.json")
-    clicks = {n: [round(float(x), 4) for x in points[n]] for n in movable + targets}
-    out = {"segment": {"movable": movable, "targets": targets, "points": clicks}}
+    out: dict = {"points": {n: [round(float(x), 4) for x in points[n]] for n in movable + targets}}
+    if joints:
+        out["joints"] = {name: j["point"] for name, j in joints.items()}
+    return out
+
+
+def scene_objects(task: str, seed: int, distractors: int = 0, boards: dict[str, float] | None = None) -> dict:
+    """The conf/objects entry of one synthetic scene: the clicks of each layout in ``boards``
+    (layout key -> square size; default: the 4 cm board without a scan override)."""
+    movable, targets, static = TASK_OBJECTS[task]
+    boards = boards or {layout_key(0.04, 0.0): 0.04}
+    layouts, cache = {}, {}
+    for key, square in boards.items():
+        if square not in cache:
+            cache[square] = layout_clicks(task, seed, distractors, square)
+        layouts[key] = cache[square]
+    seg = {
+        "movable": movable,
+        "targets": targets,
+        "layout": LAYOUT,
+        "layouts": layouts,
+        "points": PICK[:-1] + ".points}",
+    }
+    out = {"segment": seg}
     build: dict = {}
     if static:
         build["static"] = static
     materials = TASK_MATERIALS.get(task, {})
     if materials:
         build["materials"] = dict(materials)
-    if joints:
-        build["joints"] = joints
+    if task in TASK_JOINTS:
+        build["joints"] = {}
+        for name, spec in TASK_JOINTS[task].items():
+            j = {"object": spec["object"], "link": spec["link"], "point": PICK[:-1] + f".joints.{name}}}"}
+            j.update({k: v for k, v in spec.items() if k not in j})
+            build["joints"][name] = j
     if build:
         out["twin"] = {"build": build}
     if materials:  # the ground-truth twin guesses masses the same way
@@ -130,16 +217,28 @@ def _joint_clicks(task: str, world_json: Path) -> dict:
     return out
 
 
-def write_all(conf_dir: Path) -> list[Path]:
+def write_all(conf_dir: Path, scenes: list[str] | None = None) -> list[Path]:
+    """Write conf/objects/<scene>.yaml for every synthetic scene of a known task (or ``scenes``)."""
     written = []
-    for path in sorted((conf_dir / "scene").glob("*.yaml")):
+    paths = sorted((conf_dir / "scene").glob("*.yaml"))
+    for path in tqdm(paths, desc="conf/objects", unit="scene"):
+        if scenes and path.stem not in scenes:
+            continue
         scene = yaml.safe_load(path.read_text())
+        scene = scene.get("scene", scene) if "task" not in scene else scene
         if scene.get("kind", "synthetic") != "synthetic" or scene.get("task") not in TASK_OBJECTS:
             continue
-        data = scene_objects(scene["task"], int(scene.get("seed", 0)), int(scene.get("distractors", 0)))
+        data = scene_objects(
+            scene["task"],
+            int(scene.get("seed", 0)),
+            int(scene.get("distractors", 0)),
+            layout_boards(conf_dir, scene),
+        )
         out = conf_dir / "objects" / path.name
         out.parent.mkdir(exist_ok=True)
-        out.write_text(HEADER.format(scene=path.stem) + yaml.safe_dump(data, sort_keys=False))
+        write_text(
+            out, HEADER.format(scene=path.stem) + yaml.safe_dump(data, sort_keys=False), stage="config"
+        )
         written.append(out)
     return written
 
@@ -148,5 +247,5 @@ if __name__ == "__main__":
     from pwtf.config import CONF_DIR
 
     conf = Path(sys.argv[1]) if len(sys.argv) > 1 else CONF_DIR
-    for p in write_all(conf):
+    for p in write_all(conf, sys.argv[2:] or None):
         print(p)
