@@ -724,7 +724,7 @@ def run(
             "wall_time_s": round(time.perf_counter() - t0, 1),
             "command": "python -m pwtf.score.run_suite " + " ".join(sys.argv[1:]) if sys.argv[1:] else "",
         }
-        paths = write_results([_trial_row(o) for o in outcomes], out_dir, meta)
+        paths = write_results([_trial_row(o) for o in outcomes], out_dir, meta, data_root=data_root)
     return outcomes, paths
 
 

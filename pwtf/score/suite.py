@@ -296,13 +296,20 @@ def _meta_md(meta: dict) -> str:
     return "\n".join(lines) + "\n\n"
 
 
-def write_results(trials: list[Trial], out_dir="data/results", meta: dict | None = None) -> dict[str, Path]:
+def write_results(
+    trials: list[Trial], out_dir="data/results", meta: dict | None = None, data_root=None
+) -> dict[str, Path]:
     """success_table.json, success_table.md, success_by_task.png and index.html in ``out_dir``.
 
-    ``meta`` (protocol, settings, ...) is recorded at the top of the JSON and the Markdown."""
+    ``meta`` (protocol, settings, ...) is recorded at the top of the JSON and the Markdown. With
+    ``data_root`` (where the reconstruction stages wrote their metrics), tasks the reconstructed
+    twin loses against the ground-truth twin get the stage to blame (:mod:`pwtf.score.blame`)."""
+    from pwtf.score import blame
+
     out_dir = Path(out_dir)
     rows = success_table(trials)
     times = stage_times(trials)
+    gaps = blame.reconstruction_gaps(trials, data_root) if data_root is not None else []
     data = {
         "schema": "pwtf.success_table",
         "version": 1,
@@ -311,9 +318,12 @@ def write_results(trials: list[Trial], out_dir="data/results", meta: dict | None
         "interval": "wilson",
         "rows": [asdict(r) for r in rows],
         "stage_times_s": times,
+        "reconstruction_gaps": blame.to_json(gaps),
         "trials": [asdict(t) for t in trials],
     }
     md = "# Success rates\n\n" + _meta_md(meta or {}) + markdown(rows) + "\n" + _times_md(times)
+    if gaps:
+        md += "\n" + blame.markdown(gaps)
     out = {
         "json": write_text(out_dir / "success_table.json", dumps(data), "score"),
         "md": write_text(out_dir / "success_table.md", md, "score"),
