@@ -10,6 +10,7 @@ Success: in each pair the two shoes stand upright, point the same way (within
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -29,10 +30,34 @@ SPACING = 0.10
 LEVEL_TOL = 0.04
 UPRIGHT_TOL = math.radians(20.0)
 REGION = (0.34, 0.9, -0.28, 0.3)
-TURN_W = 0.3
-"""Metres of carry cost per radian the held shoe still has to turn. An action turns at most 0.2 rad
-but moves up to 0.1 m, so at 0.3 m/rad a full turn step is worth as much as a 6 cm move: the turn
-(the long part, up to ~16 steps for half a turn) goes on while the shoe is carried, not after."""
+TURN_W = 1.5
+"""Metres of carry cost per radian the held shoe still has to turn. The turn is the long part (an
+action turns the hand at most 0.2 rad but moves it up to 0.1 m, and a pair can need half a turn:
+15 steps), so a radian weighs more than a metre: the oracle's CEM, which picks the best of each
+group of sampled actions, then selects mostly on the turn and the shoe turns near the bound while
+it is carried (at 0.3 m/rad it turned 0.06-0.1 rad a step in the ground-truth-twin suite)."""
+APPROACH_TURN_W = 1.5
+"""Metres of approach cost per radian the hand still has to turn to the planned grasp yaw."""
+TILT_W = 0.1
+"""Metres of cost per radian of hand tilt (a tilted hand tips the shoe and turns less)."""
+APPROACH_YAW_SLACK = 0.2
+"""Hand yaw error (rad) the approach leaves: the fingers open 8 cm across a sole about 4 cm wide
+close on it well beyond that, and each radian not turned is 5 steps of the budget saved."""
+HOVER = 0.04
+"""Height (m) above the grasp point the open hand travels at (fingertips 2 cm over the shoes'
+tops): a short last descent, so few sampled descents overshoot into the table."""
+CARRY_HOVER = 0.05
+"""Height (m) the carried shoe travels at (its sole over the other shoes' tops); it comes down
+onto its spot only once turned within :data:`CARRY_TURN_GATE` (a shoe put down across its
+partner's side knocked the partner away in the suite)."""
+CARRY_TURN_GATE = 0.5
+APPROACH_NORM = 2.0 + APPROACH_TURN_W * math.pi
+"""Approach cost that maps to zero (above any cost on the table: the approach is never flat)."""
+WRIST_LIMIT = 2.8973 - 0.25
+"""|panda_joint7| the plan keeps to (the joint's limit less a margin; the arm's other joints
+turn the hand a little too). The hand's yaw turns by about minus the wrist joint's turn."""
+TURN_STEP, MOVE_STEP = 0.2, 0.1
+"""An action's bounds (rad, m), to count a plan's steps (see :data:`pwtf.sim.actions.ACTION_SCALE`)."""
 PAIR_NAMES = ["red", "blue"]
 """Colour names of :data:`PAIR_COLOURS`, for the subtasks."""
 PAIR_COLOURS = [((0.75, 0.1, 0.1), (0.9, 0.25, 0.2)), ((0.1, 0.3, 0.75), (0.2, 0.45, 0.9))]
@@ -48,6 +73,146 @@ def _relative(state: SceneState, left: str, right: str) -> tuple[float, float, f
 
 def _upright(state: SceneState, name: str) -> bool:
     return rot(state.objects[name].quaternion)[2, 2] > math.cos(UPRIGHT_TOL)
+
+
+def _hand(state: SceneState) -> tuple[float, float, float | None]:
+    """(hand yaw, hand tilt, wrist joint angle or None without a reading)."""
+    from pwtf.tasks.more_common import hand_axes
+
+    if state.robot is None:
+        return 0.0, 0.0, None
+    yaw, tilt = hand_axes(state)
+    joints = state.robot.joints
+    return yaw, tilt, (float(joints[6]) if len(joints) >= 7 else None)
+
+
+def _grasp_point(state: SceneState, name: str) -> np.ndarray:
+    return np.asarray(state.objects[name].position, float) + [0.0, 0.0, 0.027]
+
+
+def _turns(turn: float) -> tuple[float, float]:
+    """The short and the long way round for a turn of ``turn`` (rad)."""
+    t = math.remainder(turn, 2 * math.pi)
+    return t, t - math.copysign(2 * math.pi, t if t != 0 else 1.0)
+
+
+def _wrist_over(q: float | None) -> float:
+    """How far (rad) a wrist angle is beyond :data:`WRIST_LIMIT` (0 inside; 0 without a reading)."""
+    return 0.0 if q is None else max(0.0, abs(q) - WRIST_LIMIT)
+
+
+@dataclass
+class _Plan:
+    """How the current pair gets done: carry ``mover`` to ``target`` beside ``keep``."""
+
+    mover: str
+    keep: str
+    target: np.ndarray
+    held: bool
+    turn: float
+    """Signed hand (and shoe) turn still to do once held (rad), the way the wrist can go."""
+    grasp_turn: float
+    """Hand turn to the planned grasp yaw (0 once held)."""
+
+
+def _sizes(goal: dict) -> dict[str, tuple[float, float]]:
+    out = {}
+    for pair in goal["pairs"]:
+        for n in (pair["left"], pair["right"]):
+            out[n] = (pair["length"] / 2, pair["width"] / 2)
+    return out
+
+
+def _target(state: SceneState, keep: str, sign: float) -> np.ndarray:
+    """The mover's spot beside ``keep``: ``sign`` +1 on its left (a left shoe's place beside its
+    right shoe), -1 on its right (a right shoe's place beside its left shoe)."""
+    k = state.objects[keep]
+    return np.asarray(k.position, float) + rot(k.quaternion) @ [0.0, sign * SPACING, 0.0]
+
+
+def _blocked(state: SceneState, goal: dict, spot: np.ndarray, yaw: float, mover: str, skip) -> bool:
+    """Is ``spot`` off the table's working area or on another shoe or distractor?"""
+    x, y = float(spot[0]), float(spot[1])
+    if not (REGION[0] - 0.04 < x < REGION[1] + 0.04 and REGION[2] - 0.04 < y < REGION[3] + 0.04):
+        return True
+    sizes = _sizes(goal)
+    rect = (spot[:2], yaw, sizes[mover])
+    for n, o in state.objects.items():
+        if n in skip or not (n in sizes or n.startswith("distractor")):
+            continue
+        other = (np.asarray(o.position[:2], float), yaw_of(o.quaternion), sizes.get(n, (0.045, 0.045)))
+        if _overlap(rect, other, 0.01):
+            return True
+    return False
+
+
+def _plan(state: SceneState, goal: dict, k: int) -> _Plan:
+    """The mover of pair ``k``, its spot and the turns: a held shoe of the pair is the mover;
+    otherwise, of the two shoes, two grasp yaws (across the shoe, either way round) and two ways
+    to turn it, the plan with the fewest steps (hand turns at :data:`TURN_STEP` a step, moves at
+    :data:`MOVE_STEP`), the wrist within :data:`WRIST_LIMIT` and the spot free. It depends on the
+    hand only through its yaw and wrist angle, and coming nearer a plan makes it cheaper, so it
+    stays the same as the hand carries it out."""
+    from pwtf.tasks.more_common import holding
+
+    pair = goal["pairs"][k]
+    yaw, _, q7 = _hand(state)
+    ee = np.asarray(state.robot.ee_position, float) if state.robot is not None else None
+    movers = ((pair["left"], pair["right"], -1.0), (pair["right"], pair["left"], 1.0))
+    for keep, mover, sign in movers:
+        if holding(state, mover, _grasp_point(state, mover)):
+            turn = yaw_of(state.objects[keep].quaternion) - yaw_of(state.objects[mover].quaternion)
+            ways = sorted(_turns(turn), key=lambda t: (_wrist_over(None if q7 is None else q7 - t), abs(t)))
+            return _Plan(mover, keep, _target(state, keep, sign), True, ways[0], 0.0)
+    best = None
+    for keep, mover, sign in movers:
+        m = state.objects[mover]
+        target = _target(state, keep, sign)
+        axis = yaw_of(m.quaternion)
+        turn = yaw_of(state.objects[keep].quaternion) - axis
+        move = float(np.hypot(*(np.asarray(m.position[:2]) - target[:2])))
+        reach = 0.0 if ee is None else float(np.linalg.norm(ee - _grasp_point(state, mover)))
+        blocked = _blocked(state, goal, target, yaw_of(state.objects[keep].quaternion), mover, (mover, keep))
+        for grasp_yaw in (axis, axis + math.pi):
+            g = math.remainder(grasp_yaw - yaw, 2 * math.pi)
+            qg = None if q7 is None else q7 - g
+            for t in _turns(turn):
+                qf = None if qg is None else qg - t
+                steps = max(max(abs(g) - APPROACH_YAW_SLACK, 0.0) / TURN_STEP, reach / MOVE_STEP) + max(
+                    max(abs(t) - YAW_TOL, 0.0) / TURN_STEP, move / MOVE_STEP
+                )
+                steps += 20.0 * (_wrist_over(qg) + _wrist_over(qf)) + 5.0 * blocked
+                option = (steps, mover, keep, target, t, g)
+                if best is None or option[0] < best[0]:
+                    best = option
+    _, mover, keep, target, t, g = best
+    return _Plan(mover, keep, target, False, t, g)
+
+
+def _carry_cost(pos, target, turn: float) -> float:
+    """:func:`pwtf.tasks.more_common.funnel_cost` of the carried shoe, held up at
+    :data:`CARRY_HOVER` until it is near its spot and turned within :data:`CARRY_TURN_GATE`."""
+    pos, target = np.asarray(pos, float), np.asarray(target, float)
+    dxy = float(np.hypot(*(pos[:2] - target[:2])))
+    hover = min(CARRY_HOVER, 2.0 * max(dxy + 0.06 * max(abs(turn) - CARRY_TURN_GATE, 0.0) - 0.02, 0.0))
+    return dxy + abs(float(pos[2]) - (float(target[2]) + hover)) + hover
+
+
+def _approach_cost(state: SceneState, grasp, grasp_turn: float, tilt: float) -> float:
+    """Metres-like cost of the open gripper coming down onto ``grasp`` from above, turned by
+    ``grasp_turn`` still to go: it comes down only once above the shoe and turned across it."""
+    from pwtf.tasks.more_common import OPEN_WIDTH
+
+    if state.robot is None:
+        return APPROACH_NORM
+    ee, g = np.asarray(state.robot.ee_position, float), np.asarray(grasp, float)
+    dxy = float(np.hypot(*(ee[:2] - g[:2])))
+    yaw_err = max(abs(grasp_turn) - APPROACH_YAW_SLACK, 0.0)
+    hover = min(HOVER, 2.0 * max(dxy + 0.06 * yaw_err - 0.015, 0.0))
+    cost = dxy + abs(float(ee[2]) - (float(g[2]) + hover)) + hover + APPROACH_TURN_W * yaw_err + TILT_W * tilt
+    if state.robot.gripper_width < OPEN_WIDTH:
+        cost += 0.03
+    return cost
 
 
 @register_task
@@ -85,46 +250,33 @@ class PairShoes(Task):
 
     def progress(self, state: SceneState, goal: dict) -> float:
         """Dense and staged, pair by pair in the goal's order: each finished pair counts 1; for the
-        first unfinished one, of its two shoes the one whose spot beside its partner (turned
-        parallel, :data:`SPACING` to the correct side) is nearer is the mover: the open gripper
-        comes down onto it (a funnel distance over the whole table), holds it and carries it to
-        that spot, turned. Mean over pairs, below 1 until success.
-        See :func:`pwtf.tasks.more_common.staged`."""
+        first unfinished one, :func:`_plan` picks the mover (the shoe whose grasp and turn cost the
+        fewest steps, the wrist staying inside its range); the open gripper comes down onto it
+        turned to the planned grasp yaw (a funnel over the whole table), holds it and carries it to
+        its spot beside its partner (parallel, :data:`SPACING` to the correct side), turning it on
+        the way. Mean over pairs, below 1 until success. See :func:`pwtf.tasks.more_common.staged`."""
         if self.success(state, goal):
             return 1.0
         pairs = goal["pairs"]
         done = [self.paired(state, pair) for pair in pairs]
         k = done.index(False)
-        _, current = self._current(state, pairs[k])
+        _, current = self._current(state, goal, k)
         score = (sum(done) - done[k] + current) / len(pairs)
         return float(np.clip(score, 0.0, 0.95 if sum(done) < len(pairs) - 1 else 0.975))
 
     @staticmethod
-    def _current(state: SceneState, pair: dict) -> tuple[bool, float]:
-        """(the mover is held, the staged progress of the pair in hand); see :meth:`progress`."""
-        from pwtf.tasks.more_common import approach, funnel_cost, holding, staged
+    def _current(state: SceneState, goal: dict, k: int) -> tuple[bool, float]:
+        """(the mover is held, the staged progress of pair ``k``); see :meth:`progress`."""
+        from pwtf.tasks.more_common import staged
 
-        options = []
-        for keep, mover, sign in ((pair["left"], pair["right"], -1.0), (pair["right"], pair["left"], 1.0)):
-            kp, kq = state.objects[keep].position, state.objects[keep].quaternion
-            target = np.asarray(kp, float) + rot(kq) @ [0.0, sign * SPACING, 0.0]
-            m = state.objects[mover]
-            turn = abs(math.remainder(yaw_of(m.quaternion) - yaw_of(kq), 2 * math.pi))
-            options.append(
-                (
-                    float(np.hypot(*(np.asarray(m.position[:2]) - target[:2]))) + 0.1 * turn,
-                    mover,
-                    target,
-                    turn,
-                )
-            )
-        _, mover, target, turn = min(options)
-        m = state.objects[mover]
-        grasp = np.asarray(m.position, float) + [0.0, 0.0, 0.027]
-        if not holding(state, mover, grasp):
-            return False, staged(False, approach(state, grasp, yaw_of(m.quaternion)), 0.0)
-        cost = funnel_cost(m.position, target, 0.05, 0.02) + TURN_W * turn
-        return True, staged(True, 0.0, 1.0 - cost / (0.8 + TURN_W * math.pi))
+        plan = _plan(state, goal, k)
+        m = state.objects[plan.mover]
+        _, tilt, _ = _hand(state)
+        if not plan.held:
+            cost = _approach_cost(state, _grasp_point(state, plan.mover), plan.grasp_turn, tilt)
+            return False, staged(False, 1.0 - cost / APPROACH_NORM, 0.0)
+        cost = _carry_cost(m.position, plan.target, plan.turn) + TURN_W * abs(plan.turn) + TILT_W * tilt
+        return True, staged(True, 0.0, 1.0 - cost / (0.8 + TURN_W * 2 * math.pi))
 
     def subtasks(self, goal: dict) -> list[str]:
         """Per pair (the goal's order, as the progress takes them): grasp one shoe, put it beside
@@ -144,7 +296,7 @@ class PairShoes(Task):
         if all(done):
             return 2 * len(done) - 1
         k = done.index(False)
-        return 2 * k + int(self._current(state, goal["pairs"][k])[0])
+        return 2 * k + int(self._current(state, goal, k)[0])
 
     def scripted_solution(self, world: World, state: SceneState | None = None) -> list:
         """Per pair, carry one shoe beside the other (the side that is free), turned parallel."""

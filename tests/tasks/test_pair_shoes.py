@@ -96,3 +96,127 @@ def test_scripted_franka_five_seeds(worlds, client):
     wins = run_scripted(TASK, worlds, SEEDS, client)
     print("pair_shoes scripted", wins)
     assert sum(wins) >= 4, wins
+
+
+# ----------------------------------------------------------------------------- planner progress
+
+
+def _shoe_goal():
+    pair = {"length": 0.145, "width": 0.057}
+    return {
+        "type": "pair_up",
+        "pairs": [
+            {"left": "shoe_0_left", "right": "shoe_0_right", **pair},
+            {"left": "shoe_1_left", "right": "shoe_1_right", **pair},
+        ],
+    }
+
+
+def _hand_state(shoes, held=None, hand_yaw=0.0, q7=0.0, ee=None):
+    """A hand-made state: shoes name -> (x, y, z, yaw); the hand pointing down at ``hand_yaw``
+    with the wrist joint at ``q7``, pinching ``held`` (both fingers) or open above the table."""
+    from pwtf.sim.robot import down_quat
+    from pwtf.tasks.state import Contact, ObjectState, RobotState, SceneState
+
+    objects = {n: ObjectState([x, y, z], list(W.yaw_quat(yaw))) for n, (x, y, z, yaw) in shoes.items()}
+    contacts = []
+    if held is not None:
+        x, y, z, _ = shoes[held]
+        ee = [x, y, z + 0.027]
+        contacts.append(Contact(*sorted((held, "robot")), 20.0, 0.0, fingers=2))
+    robot = RobotState(
+        list(ee if ee is not None else [0.6, -0.2, 0.45]),
+        list(down_quat(hand_yaw)),
+        0.045 if held is not None else 0.08,
+        [0.0, -0.7, 0.0, -2.4, 0.0, 1.6, q7],
+    )
+    return SceneState(objects, contacts=contacts, robot=robot)
+
+
+FAR = {"shoe_1_left": (0.8, 0.25, 0.0, 0.0), "shoe_1_right": (0.8, 0.15, 0.0, 2.0)}
+"""The second pair, not paired (its right shoe turned away)."""
+
+
+def test_the_held_shoe_stays_the_mover_and_turning_it_counts():
+    """Carrying one shoe of the pair, progress rises as it nears its spot beside the other and as
+    it turns parallel to it, whichever shoe would have been the cheaper one to move."""
+    t, g = get_task(TASK), _shoe_goal()
+    right = (0.5, -0.1, 0.0, 0.0)  # partner, pointing +x: the left shoe's spot is at y = 0.0
+    far = t.progress(
+        _hand_state({"shoe_0_left": (0.7, 0.2, 0.05, 1.0), "shoe_0_right": right, **FAR}, "shoe_0_left", 1.0),
+        g,
+    )
+    near = t.progress(
+        _hand_state(
+            {"shoe_0_left": (0.55, 0.05, 0.05, 1.0), "shoe_0_right": right, **FAR}, "shoe_0_left", 1.0
+        ),
+        g,
+    )
+    turned = t.progress(
+        _hand_state(
+            {"shoe_0_left": (0.55, 0.05, 0.05, 0.5), "shoe_0_right": right, **FAR}, "shoe_0_left", 0.5
+        ),
+        g,
+    )
+    assert 0.25 / 2 < far < near < turned < 0.5, (far, near, turned)
+    assert (
+        t.current_subtask(
+            _hand_state(
+                {"shoe_0_left": (0.7, 0.2, 0.05, 1.0), "shoe_0_right": right, **FAR}, "shoe_0_left", 1.0
+            ),
+            g,
+        )
+        == 1
+    )
+
+
+def test_the_held_shoe_turns_the_way_the_wrist_can_go():
+    """The partner points 150 degrees from the held shoe. With the wrist joint near its lower
+    limit the short way round would run it into the limit (the hand's yaw turns by minus the
+    wrist's turn), so turning the long way scores higher; with it near the upper limit, the
+    short way does."""
+    t, g = get_task(TASK), _shoe_goal()
+    right = (0.5, -0.1, 0.0, math.radians(150))
+
+    def prog(turned_deg, q7_start):
+        yaw = math.radians(turned_deg)
+        shoes = {"shoe_0_left": (0.6, 0.1, 0.05, yaw), "shoe_0_right": right, **FAR}
+        return t.progress(_hand_state(shoes, "shoe_0_left", yaw, q7_start - yaw), g)
+
+    assert prog(-20, -1.5) > prog(20, -1.5)  # short way: wrist -1.5 - 2.6 rad, past -2.9
+    assert prog(20, 1.5) > prog(-20, 1.5)
+
+
+def test_the_carried_shoe_comes_down_only_once_turned():
+    """Held across its partner's side (90 degrees off) the shoe scores more above its spot than
+    set down on it, where its toe would hit the partner; turned parallel, lower is better."""
+    t, g = get_task(TASK), _shoe_goal()
+    right = (0.5, -0.1, 0.0, 0.0)
+
+    def prog(z, yaw):
+        shoes = {"shoe_0_left": (0.5, 0.0, z, yaw), "shoe_0_right": right, **FAR}
+        return t.progress(_hand_state(shoes, "shoe_0_left", yaw), g)
+
+    assert prog(0.05, math.pi / 2) > prog(0.005, math.pi / 2)
+    assert prog(0.005, 0.4) > prog(0.05, 0.4)
+
+
+def test_the_open_hand_turns_to_the_planned_grasp():
+    """Not holding: the hand turning toward the grasp yaw of the planned mover scores higher, and
+    the planned mover keeps the wrist in range for the whole turn."""
+    from pwtf.tasks.pair_shoes import WRIST_LIMIT, _plan
+
+    t, g = get_task(TASK), _shoe_goal()
+    shoes = {
+        "shoe_0_left": (0.45, -0.15, 0.0, math.radians(-13)),
+        "shoe_0_right": (0.74, 0.14, 0.0, math.radians(156)),
+        **FAR,
+    }
+    start = _hand_state(shoes, None, math.radians(90), math.radians(45))
+    plan = _plan(start, g, 0)
+    final_wrist = math.radians(45) - plan.grasp_turn - plan.turn
+    assert abs(final_wrist) < WRIST_LIMIT and abs(math.radians(45) - plan.grasp_turn) < WRIST_LIMIT
+    step = math.copysign(0.3, plan.grasp_turn)
+    turned = _hand_state(shoes, None, math.radians(90) + step, math.radians(45) - step)
+    away = _hand_state(shoes, None, math.radians(90) - step, math.radians(45) + step)
+    assert t.progress(turned, g) > t.progress(start, g) > t.progress(away, g)
