@@ -61,7 +61,9 @@ def run_plan(plan_cfg, paths: ScenePaths, out_dir: Path):
     from omegaconf import OmegaConf
 
     critic = OmegaConf.to_container(plan_cfg.critic, resolve=True)
-    return plan(_twin_json(paths, plan_cfg.twin), world_json, out_dir, critic, mpc, scene=paths.scene)
+    return plan(
+        _twin_json(paths, plan_cfg.twin), world_json, out_dir, critic, mpc, scene=paths.scene, progress=True
+    )
 
 
 def body(cfg, paths):

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 import pybullet as p
+from tqdm import tqdm
 
 from pwtf import schemas
 from pwtf.io import StageError, atomic_path, write_json
@@ -67,6 +68,11 @@ class MpcConfig:
     """Ask the critic to decompose the instruction into subtasks and which one is current.
     False = the paper's "w/o subtasks" ablation: the instruction is the only goal (no decompose
     or current-subtask calls)."""
+    action_subspace: bool = True
+    """At the start, ask the critic which parts of the action the task needs (the appendix:
+    rotation and finger locks); the locked dimensions are held fixed in every CEM sample and mean
+    (:func:`subspace_locks`) and the answer is recorded in ``episode.json``. False = no call, the
+    full 7-D action."""
     grasp_trials: bool = True
     """When an executed action closes the open fingers: lift by ``grasp_lift_m``, keep the grasp
     if the object stays between both fingers and rises with them and the critic confirms,
@@ -149,7 +155,9 @@ def rename_state(state: SceneState, names: Mapping[str, str]) -> SceneState:
     return SceneState(
         objects={n(k): v for k, v in state.objects.items()},
         joints={j(k): v for k, v in state.joints.items()},
-        contacts=[Contact(*sorted((n(c.a), n(c.b))), c.force, c.penetration, c.fingers) for c in state.contacts],
+        contacts=[
+            Contact(*sorted((n(c.a), n(c.b))), c.force, c.penetration, c.fingers) for c in state.contacts
+        ],
         robot=state.robot,
     )
 
@@ -201,6 +209,20 @@ def oracle_stage_fn(task, goal: dict, names: Mapping[str, str] | None = None) ->
 
 
 # ----------------------------------------------------------------------------- the loop
+
+
+def subspace_locks(sub) -> dict[int, float]:
+    """Action dimension -> fixed value from a critic's :class:`pwtf.vlm.ActionSubspace`: a locked
+    rotation holds the rotation deltas (3-5) at 0; locked fingers hold the finger command (6) at
+    1 (closed) or 0 (open)."""
+    out: dict[int, float] = {}
+    if sub is None:
+        return out
+    if sub.lock_rotation:
+        out.update({3: 0.0, 4: 0.0, 5: 0.0})
+    if sub.lock_fingers:
+        out[6] = 1.0 if sub.fingers_closed else 0.0
+    return out
 
 
 def _context(tw, render_fn: RenderFn, size: int) -> dict[str, np.ndarray]:
@@ -359,13 +381,15 @@ def run_episode(
     names: Mapping[str, str] | None = None,
     render_fn: RenderFn = tiny_render,
     method: str = "pwtf",
+    progress: bool = False,
 ) -> Episode:
     """Plan and execute in the twin until the task's success criterion holds or the budget ends.
 
     ``task`` is a :class:`pwtf.tasks.Task`, ``goal`` its goal specification, ``names`` the
     twin -> goal name map (identity by default). Writes episode.json, actions.json,
     trajectory.json, the video of the executed trajectory and the prompt grids under ``out_dir``
-    and returns the episode.
+    and returns the episode. ``progress`` shows a bar over the steps with the task's progress in
+    the twin (the stage turns it on; the suite has its own bar per trial).
     """
     from pwtf.twin.load import load
 
@@ -390,6 +414,7 @@ def run_episode(
     states_dir = out_dir / "states"
     rec = _Recorder(tw, out_dir, cfg, render_fn)
     steps: list[PlanStep] = []
+    subspace: dict[str, Any] = {}
     executed: list[dict] = []
     trajectory: list[list[float]] = []
     traj_step: list[int] = []
@@ -402,13 +427,28 @@ def run_episode(
         rec.frame()
         dec = critic.decompose(instruction, list(ctx.values())) if cfg.use_subtasks else None
         subtasks = (list(dec.items) or [instruction]) if dec is not None else [instruction]
+        sub = critic.action_subspace(instruction, list(ctx.values())) if cfg.action_subspace else None
+        locks = subspace_locks(sub)
+        if sub is not None:
+            subspace = dict(
+                lock_rotation=bool(sub.lock_rotation),
+                lock_fingers=bool(sub.lock_fingers),
+                fingers_closed=bool(sub.fingers_closed),
+                locked={str(k): v for k, v in locks.items()},
+                request=sub.request_hash,
+                fallback=sub.fallback,
+            )
+        fingers_locked = 6 in locks
         prev_view: str | None = None
         prev_action = None
+        bar = tqdm(total=cfg.max_steps, desc=f"plan {scene}".strip(), unit="step", disable=not progress)
         for k in range(cfg.max_steps):
             if cfg.time_budget_s and time.perf_counter() - t_start > cfg.time_budget_s:
                 break
             timings: dict[str, float] = {}
             requests = [dec.request_hash] if k == 0 and dec is not None and dec.request_hash else []
+            if k == 0 and sub is not None and sub.request_hash:
+                requests.append(sub.request_hash)
             t0 = time.perf_counter()
             if k > 0:
                 ctx = _context(tw, render_fn, cfg.context_size)
@@ -440,7 +480,16 @@ def run_episode(
                 init = np.zeros(7)
                 init[6] = 1.0 if closed and held is not None else 0.0
             res = cem(
-                runner, state_file, critic, instruction, subtask, tw.view(view_name), cfg.cem, rng, init
+                runner,
+                state_file,
+                critic,
+                instruction,
+                subtask,
+                tw.view(view_name),
+                cfg.cem,
+                rng,
+                init,
+                fixed=locks,
             )
             for key, v in res.timings_s.items():
                 timings[f"cem_{key}"] = v
@@ -464,12 +513,14 @@ def run_episode(
             t0 = time.perf_counter()
             twin_state = rename_state(capture(tw.lw), names)
             done_now = bool(task.success(twin_state, goal))
-            if cmd_closed and not closed and cfg.grasp_trials and not done_now:
+            # Locked fingers never try or release a grasp (a failed trial would open them).
+            trials = cfg.grasp_trials and not fingers_locked
+            if cmd_closed and not closed and trials and not done_now:
                 ev, extra = grasp_trial(tw, critic, instruction, subtask, cfg, render_fn, rec.on_step)
                 events.append(ev)
                 motions += extra
                 cmd_closed = bool(ev["fingers_closed"])
-            elif not cmd_closed and closed and held is not None and cfg.grasp_trials:
+            elif not cmd_closed and closed and held is not None and trials:
                 events.append(release_check(tw, critic, instruction, subtask, held, cfg, render_fn))
             timings["gripper_events"] = time.perf_counter() - t0
             requests += [e["request"] for e in events if e.get("request")]
@@ -517,8 +568,11 @@ def run_episode(
                 )
             )
             prev_view, prev_action = view_name, action
+            bar.set_postfix_str(f"progress {progress:.2f}, {subtask[:40]}", refresh=False)
+            bar.update(1)
             if success:
                 break
+        bar.close()
     finally:
         runner.close()
         try:
@@ -541,6 +595,7 @@ def run_episode(
         wall_time_s=time.perf_counter() - t_start,
         usage=usage,
         config=dataclasses.asdict(cfg),
+        action_subspace=subspace,
         media=media,
     )
     schemas.save(out_dir / "episode.json", episode, stage="plan")
@@ -590,6 +645,7 @@ def plan(
     cfg: MpcConfig | None = None,
     scene: str = "",
     render_fn: RenderFn | None = None,
+    progress: bool = False,
 ) -> Episode:
     """The plan stage's entry point: reads the task name, instruction and goal (only) from the
     ground-truth world.json, builds the critic (the oracle gets the task's progress as its score)
@@ -604,6 +660,8 @@ def plan(
     critic = make_critic(critic_cfg, score_fn=oracle_score_fn(task, world.goal, names))
     if hasattr(critic, "set_stages"):  # the oracle's subtasks: the task's progress stages
         critic.set_stages(task.subtasks(world.goal), oracle_stage_fn(task, world.goal, names))
+    if hasattr(critic, "set_action_subspace"):  # the oracle's locks: what the task needs
+        critic.set_action_subspace(not task.needs_rotation, not task.needs_fingers, task.keep_closed)
     cfg = cfg or MpcConfig()
     render_fn = render_fn or make_render_fn(cfg.renderer)
     return run_episode(
@@ -617,4 +675,5 @@ def plan(
         scene or twin.scene,
         names,
         render_fn,
+        progress=progress,
     )
