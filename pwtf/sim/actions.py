@@ -29,6 +29,8 @@ ACTION_SCALE = np.array([0.1, 0.1, 0.1, 0.2, 0.2, 0.2])
 ACTION_DIM = 7
 STRICT_RESIDUAL = 1e-7
 """pybullet's default solverResidualThreshold."""
+DEFAULT_SOLVER_ITERATIONS = 50
+"""pybullet's default numSolverIterations."""
 ARM_LINKS = tuple(range(8))
 """panda_link1 .. panda_link8: the arm proper (hand = 8, fingers = 9, 10, grasp target = 11)."""
 HAND_LINKS = (8, 9, 10)
@@ -66,6 +68,17 @@ class ActionConfig:
     the default dropped with 1e-5 and with 1e-6 (a 1 um action change kept it), so it is off by
     default. (Loosening only the steps where the robot touches nothing dropped all 3 grasps that
     held in 18 trials on the ground-truth and ci twins.)"""
+    solver_iterations: int | None = 30
+    """pybullet's ``numSolverIterations`` during the action (:data:`DEFAULT_SOLVER_ITERATIONS`, 50,
+    is restored after it); None keeps pybullet's 50. 77 % of a rollout's physics is the contact
+    solver, which runs all its iterations every step; 30 cut the physics CPU per rollout by 29 %
+    (40 = -15 %, 20 = -37 %) on the reconstructed default cucumber_basket_s0 twin (60 candidates
+    from ``bench/plan.py``'s start state, min of 5 interleaved runs, under load). Grasps kept: the
+    scripted grasp-and-carry trials that held with 50 iterations held with 30 (ground-truth twin
+    cucumber 2 of 12, sponge 1 of 12; 20 dropped one of the cucumber's), and ground-truth-twin
+    suite trials (oracle, 30 x 2 CEM) succeeded as with 50: cucumber_basket_s0 in 14 steps (13),
+    clean_up_s1 in 18 (18). Only the planner's rollouts and its executed actions use it; the
+    ground-truth world keeps pybullet's default."""
 
 
 @dataclass
@@ -241,6 +254,8 @@ def execute(tw, state_id: int | None, action, cfg: ActionConfig | None = None, o
     targets = (q0[None, :] + (q_goal - q0)[None, :] * frac[:, None]).tolist()
     if cfg.solver_residual is not None:
         p.setPhysicsEngineParameter(solverResidualThreshold=cfg.solver_residual, physicsClientId=cid)
+    if cfg.solver_iterations is not None:
+        p.setPhysicsEngineParameter(numSolverIterations=cfg.solver_iterations, physicsClientId=cid)
     t1 = time.perf_counter()
     for k in range(1, total + 1):
         q = targets[k - 1]
@@ -264,6 +279,8 @@ def execute(tw, state_id: int | None, action, cfg: ActionConfig | None = None, o
                 break
     if cfg.solver_residual is not None:
         p.setPhysicsEngineParameter(solverResidualThreshold=STRICT_RESIDUAL, physicsClientId=cid)
+    if cfg.solver_iterations is not None:
+        p.setPhysicsEngineParameter(numSolverIterations=DEFAULT_SOLVER_ITERATIONS, physicsClientId=cid)
     t_step = time.perf_counter() - t1
     t2 = time.perf_counter()
     state = capture(tw.lw)
