@@ -446,6 +446,10 @@ class Episode:
     config: dict[str, Any] = field(default_factory=dict)
     """The planner's settings (:class:`pwtf.plan.mpc.MpcConfig` as a dict), ablation flags included:
     ``fixed_view``, ``use_subtasks``, ``cem.refit``."""
+    action_subspace: dict[str, Any] = field(default_factory=dict)
+    """The critic's answer at the start (:class:`pwtf.vlm.ActionSubspace`): ``lock_rotation``,
+    ``lock_fingers``, ``fingers_closed``, ``locked`` (action dimension -> the value every CEM sample
+    holds it at), ``request``, ``fallback``; empty when not asked (``plan.mpc.action_subspace``)."""
     media: dict[str, str] = field(default_factory=dict)
     """Files beside episode.json: ``video`` (the executed trajectory in the twin), ``prompts``
     (folder of prompt grids: final CEM iteration PNG, earlier ones JPEG thumbnails)."""

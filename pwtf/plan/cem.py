@@ -12,7 +12,7 @@ All numbers are physical units (metres, radians, finger in [0, 1]); see :mod:`pw
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -173,9 +173,22 @@ def cem(
     rng: np.random.Generator,
     init_mean=None,
     evaluate: Callable[[RolloutResult], float] | None = None,
+    fixed: Mapping[int, float] | None = None,
 ) -> CemResult:
-    """Run CEM from ``state_file`` with ``runner`` (:mod:`pwtf.sim.pool`) and ``critic``."""
-    mean = np.zeros(ACTION_DIM) if init_mean is None else clip_action(init_mean)
+    """Run CEM from ``state_file`` with ``runner`` (:mod:`pwtf.sim.pool`) and ``critic``.
+
+    ``fixed``: action dimension -> value held in every sample and in the mean (the locked part of
+    the action subspace: rotation 3-5, fingers 6); their recorded std is 0."""
+    fixed = {int(k): float(v) for k, v in (fixed or {}).items()}
+    locked = np.array(sorted(fixed), int)
+    values = np.array([fixed[k] for k in locked.tolist()], float)
+
+    def lock(x: np.ndarray) -> np.ndarray:
+        if len(locked):
+            x[..., locked] = values
+        return x
+
+    mean = lock(np.zeros(ACTION_DIM) if init_mean is None else clip_action(init_mean))
     std = np.asarray(cfg.init_std, float)
     min_std = np.asarray(cfg.min_std, float)
     cov = np.diag(std**2)
@@ -188,7 +201,9 @@ def cem(
     render_all = n_scored >= cfg.samples
     grids: list[np.ndarray] = []
     for it in range(cfg.iterations if cfg.refit else 1):
-        actions = sample(rng, mean, cov if cfg.full_covariance else std, cfg.samples, cfg.full_covariance)
+        actions = lock(
+            sample(rng, mean, cov if cfg.full_covariance else std, cfg.samples, cfg.full_covariance)
+        )
         t0 = time.perf_counter()
         results = runner.run(
             state_file, actions, view=view, size=cfg.render_size, render_truncated=render_all
@@ -222,6 +237,10 @@ def cem(
             std = np.sqrt(np.diag(cov))
         else:
             std = np.maximum(elites.std(0), min_std)
+        mean = lock(mean)
+        if len(locked):
+            std = std.copy()
+            std[locked] = 0.0  # recorded: these dimensions never vary
         iters.append(
             CemIteration(iteration=it, mean=mean.tolist(), std=std.tolist(), picks=[int(c) for c in chosen])
         )

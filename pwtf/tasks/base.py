@@ -41,6 +41,14 @@ class Task:
         """Dense score in [0, 1]; 1 when the goal is reached."""
         raise NotImplementedError
 
+    needs_rotation: bool = True
+    """The task needs the gripper to turn (the oracle critic's ``action_subspace`` answer; False
+    locks the rotation deltas at 0 in every planning step)."""
+    needs_fingers: bool = True
+    """The task needs the fingers to open and close (False locks them, see ``keep_closed``)."""
+    keep_closed: bool = False
+    """With ``needs_fingers`` False: the fingers stay closed (pressing with the fingertips)."""
+
     subtask_names: tuple[str, ...] = ()
     """The staged progress's stages as subtasks, in order (empty: the instruction alone)."""
 

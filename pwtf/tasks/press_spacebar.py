@@ -24,6 +24,8 @@ def _point(position, quat, offset) -> np.ndarray:
 class PressSpacebar(Task):
     name = "press_spacebar"
     instruction = "Press the space on the keyboard"
+    needs_fingers = False  # pressed with the closed fingertips (the scripted solution turns the hand)
+    keep_closed = True
 
     def build(self, rng, distractors, assets, keep_out=()) -> Layout:
         keyboard, info = W.make_keyboard(assets, rng)

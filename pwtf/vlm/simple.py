@@ -127,6 +127,9 @@ class RandomCritic(BaseCritic):
         if query.call == "pick_candidate":
             k = self._draw(len(query.images) + 1)  # one more outcome: none of them
             return CandidatePick(k if k < len(query.images) else None, reasoning=why), {}
+        if query.call == "action_subspace":  # random locks
+            rot, fingers, closed = (bool(self._draw(2)) for _ in range(3))
+            return ActionSubspace(rot, fingers, fingers and closed, reasoning=why), {}
         return _default_answer("random", self.defaults, query), {}
 
 
@@ -153,6 +156,7 @@ class OracleCritic(BaseCritic):
         self.model = getattr(score_fn, "__qualname__", type(score_fn).__name__)
         self.defaults = defaults or Defaults()
         self._view_turn = 0
+        self.subspace: tuple[bool, bool, bool] | None = None
         self.set_stages(subtasks, stage_fn)
 
     def set_stages(self, subtasks: Sequence[str] | None, stage_fn: Callable[[Any], int] | None) -> None:
@@ -162,7 +166,14 @@ class OracleCritic(BaseCritic):
         self.subtasks = [] if explicit else list(subtasks or [])
         self.stage_fn = None if explicit or not self.subtasks else stage_fn
 
+    def set_action_subspace(self, lock_rotation: bool, lock_fingers: bool, fingers_closed: bool) -> None:
+        """The ``action_subspace`` answer from the task's needs (:attr:`pwtf.tasks.base.Task.needs_rotation`,
+        ``needs_fingers``, ``keep_closed``) instead of ``defaults``."""
+        self.subspace = (bool(lock_rotation), bool(lock_fingers), bool(lock_fingers and fingers_closed))
+
     def request_extra(self, query: Query) -> dict[str, Any] | None:
+        if query.call == "action_subspace" and self.subspace is not None:
+            return {"task_needs": list(self.subspace)}
         if query.outcomes is None:
             return None
         return {"outcomes": outcome_digest(query.outcomes)}
@@ -178,6 +189,8 @@ class OracleCritic(BaseCritic):
                     if name != query.forbidden:
                         break
             return ViewChoice(name, reasoning="critic: oracle (views in rotation)"), {}
+        if query.call == "action_subspace" and self.subspace is not None:
+            return ActionSubspace(*self.subspace, reasoning="critic: oracle (the task's needs)"), {}
         if query.call == "decompose" and self.subtasks:
             return Subtasks(list(self.subtasks), reasoning="critic: oracle (the task's progress stages)"), {}
         if query.call == "current_subtask":
