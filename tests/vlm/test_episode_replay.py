@@ -34,6 +34,8 @@ def respond(req) -> Reply:
     if "Best Result" in text:
         green = [float(im[..., 1].astype(int).sum() - im[..., 0].astype(int).sum()) for im in req.images]
         return Reply(f"The greenest one.\nBest Result: {1 + int(np.argmax(green))}")
+    if "Rotation Needed" in text:
+        return Reply("Press it.\nRotation Needed: Yes\nFinger Movement Needed: No\nKeep Gripper Closed: Yes")
     if "Satisfied" in text:
         return Reply("Satisfied: yes")
     return Reply("no idea")
@@ -82,9 +84,12 @@ def test_episode_replays_from_the_cache(twin, tmp_path, monkeypatch):
         )
         asked = len(server.received)
     assert not server.problems
-    # decompose, then per step the current subtask, the view and 2 iterations x 2 groups; identical
-    # groups (futures that look alike at 32 px) are answered from the cache within the episode.
-    assert live.usage["calls"] == 1 + 2 * (2 + 4) and live.usage["cache_misses"] == asked
+    # decompose, the action subspace, then per step the current subtask, the view and 2 iterations
+    # x 2 groups; identical groups (futures that look alike at 32 px) are answered from the cache
+    # within the episode.
+    assert live.usage["calls"] == 2 + 2 * (2 + 4) and live.usage["cache_misses"] == asked
+    assert live.action_subspace["locked"] == {"6": 1.0} and not live.action_subspace["fallback"]
+    assert all(s.action[6] == 1.0 for s in live.steps)
     assert live.subtasks == ["move the gripper over the spacebar", "press the spacebar"]
     dead = "http://127.0.0.1:9/v1"  # the server is stopped: nothing answers there
     replay = plan(
@@ -94,6 +99,7 @@ def test_episode_replays_from_the_cache(twin, tmp_path, monkeypatch):
         tmp_path / "live" / "actions.json"
     ).read_bytes()
     assert [s.requests for s in replay.steps] == [s.requests for s in live.steps]
+    assert replay.action_subspace == live.action_subspace
     assert replay.usage["cache_hits"] == live.usage["calls"] and replay.usage.get("requests", 0) == 0
 
     real = vlm_request.load_template
