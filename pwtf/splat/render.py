@@ -508,7 +508,132 @@ def _get_numba_kernels():
                     pair_gid[j] = buf_g[e]
                 tile_count[t] = nemit
 
-    _numba_kernels = (bin_tiles, raster)
+    @nb.njit(cache=True)
+    def composite_backward(feat, pix, gid, W, bg, near, cap, g_rgb, g_acc, g_dep, g_med, g_nrm, g_dist, grad):
+        """Gradients of the composited outputs w.r.t. the per-surfel features (N,22) (the rows of
+        :func:`_surfel_features`), for the pairs ``pix``/``gid`` (grouped by pixel, front to back).
+        Per pixel: recompute alpha, depth and transmittance of its pairs, then walk them back to
+        front (dL/dalpha_k = T_k G_k - sum_{i>k} G_i w_i / (1 - alpha_k), G = dL/dw)."""
+        P = len(pix)
+        a_ = np.empty(cap)
+        z_ = np.empty(cap)
+        t_ = np.empty(cap)
+        u_ = np.empty(cap)
+        v_ = np.empty(cap)
+        cz_ = np.empty(cap)
+        e_ = np.empty(cap)
+        dx_ = np.empty(cap)
+        dy_ = np.empty(cap)
+        use3_ = np.empty(cap, np.bool_)
+        clamp_ = np.empty(cap, np.bool_)
+        i0 = 0
+        while i0 < P:
+            p = pix[i0]
+            i1 = i0 + 1
+            while i1 < P and pix[i1] == p:
+                i1 += 1
+            n = i1 - i0
+            x = float(p % W)
+            y = float(p // W)
+            T = 1.0
+            acc = 0.0
+            D = 0.0
+            med_k = -1
+            for k in range(n):
+                f = feat[gid[i0 + k]]
+                cz = f[2] - x * f[5] - y * f[8]
+                dx, dy = x - f[12], y - f[13]
+                rho = LOWPASS_INV_VAR * (dx * dx + dy * dy)
+                z = f[14]
+                use3 = False
+                u = v = 0.0
+                if abs(cz) > 1e-12:
+                    u = (f[0] - x * f[3] - y * f[6]) / cz
+                    v = (f[1] - x * f[4] - y * f[7]) / cz
+                    r3 = u * u + v * v
+                    if r3 <= rho:
+                        rho = r3
+                        z = f[9] * u + f[10] * v + f[11]
+                        use3 = True
+                e = math.exp(-0.5 * rho)
+                al = f[15] * e
+                cl = al > ALPHA_MAX
+                if cl:
+                    al = ALPHA_MAX
+                a_[k], z_[k], t_[k], u_[k], v_[k], cz_[k], e_[k] = al, z, T, u, v, cz, e
+                dx_[k], dy_[k], use3_[k], clamp_[k] = dx, dy, use3, cl
+                w = al * T
+                acc += w
+                D += w * z
+                T_next = T * (1.0 - al)
+                if T > 0.5 and T_next <= 0.5:
+                    med_k = k
+                T = T_next
+            accc = max(acc, 1e-10)
+            depth = D / accc
+            S1 = 0.0
+            S2 = 0.0
+            for k in range(n):
+                w = a_[k] * t_[k]
+                d = z_[k] - depth
+                S1 += w * d
+                S2 += w * d * d
+            gdist = g_dist[p] if acc * S2 - S1 * S1 > 0.0 else 0.0
+            gr0, gr1, gr2 = g_rgb[p, 0], g_rgb[p, 1], g_rgb[p, 2]
+            gn0, gn1, gn2 = g_nrm[p, 0], g_nrm[p, 1], g_nrm[p, 2]
+            gd = g_dep[p]
+            G0 = g_acc[p] - (bg[0] * gr0 + bg[1] * gr1 + bg[2] * gr2)
+            suffix = 0.0
+            for k in range(n - 1, -1, -1):
+                g = gid[i0 + k]
+                f = feat[g]
+                al, z, Tk = a_[k], z_[k], t_[k]
+                w = al * Tk
+                d = z - depth
+                G = G0 + f[16] * gr0 + f[17] * gr1 + f[18] * gr2 + f[19] * gn0 + f[20] * gn1 + f[21] * gn2
+                G += gd * (d / acc if acc >= 1e-10 else z / 1e-10)
+                G += gdist * (S2 + acc * d * d - 2.0 * S1 * d)
+                dz = w * gd / accc + 2.0 * w * gdist * (acc * d - S1)
+                if k == med_k:
+                    dz += g_med[p]
+                da = Tk * G - suffix / (1.0 - al)
+                suffix += G * w
+                gg = grad[g]
+                gg[16] += w * gr0
+                gg[17] += w * gr1
+                gg[18] += w * gr2
+                gg[19] += w * gn0
+                gg[20] += w * gn1
+                gg[21] += w * gn2
+                drho = 0.0
+                if not clamp_[k]:
+                    gg[15] += da * e_[k]
+                    drho = -0.5 * da * al
+                if use3_[k]:
+                    u, v, cz = u_[k], v_[k], cz_[k]
+                    gg[9] += dz * u
+                    gg[10] += dz * v
+                    gg[11] += dz
+                    du = 2.0 * u * drho + dz * f[9]
+                    dv = 2.0 * v * drho + dz * f[10]
+                    dnu, dnv = du / cz, dv / cz
+                    dcz = -(du * u + dv * v) / cz
+                    gg[0] += dnu
+                    gg[3] -= x * dnu
+                    gg[6] -= y * dnu
+                    gg[1] += dnv
+                    gg[4] -= x * dnv
+                    gg[7] -= y * dnv
+                    gg[2] += dcz
+                    gg[5] -= x * dcz
+                    gg[8] -= y * dcz
+                else:
+                    gg[14] += dz
+                    gg[12] -= 2.0 * LOWPASS_INV_VAR * dx_[k] * drho
+                    gg[13] -= 2.0 * LOWPASS_INV_VAR * dy_[k] * drho
+            i0 = i1
+
+    _numba_kernels = (bin_tiles, raster, composite_backward)
     return _numba_kernels
 
 
@@ -520,13 +645,13 @@ def _numba_prepare(proj: Projected, W, H, near, far):
     ids = np.flatnonzero(keep)
     order = ids[np.argsort(a["depths"][ids], kind="stable")]
     n_tx, n_ty = (W + TILE - 1) // TILE, (H + TILE - 1) // TILE
-    bin_tiles, _ = _get_numba_kernels()
+    bin_tiles = _get_numba_kernels()[0]
     offsets, lists, bound = bin_tiles(order, x0, x1, y0, y1, n_tx, n_ty)
     return a, (x0, x1, y0, y1), offsets, lists, bound, n_tx
 
 
 def _numba_raster(proj: Projected, W, H, near, far, cap, write_pairs: bool):
-    _, raster = _get_numba_kernels()
+    raster = _get_numba_kernels()[1]
     a, (x0, x1, y0, y1), offsets, lists, bound, n_tx = _numba_prepare(proj, W, H, near, far)
     out = np.zeros((H, W, 10))
     ncon = np.zeros((H, W), np.int64)
@@ -559,7 +684,63 @@ def _pairs_numba(proj: Projected, W: int, H: int, near: float, far: float, cap: 
     return pix, gid
 
 
+class _CompositeFn(torch.autograd.Function):
+    """The numba-composited outputs (no background) as a function of the per-surfel features
+    (N,22): forward returns the raster's outputs, backward runs ``composite_backward`` on the same
+    (pixel, surfel) pairs."""
+
+    @staticmethod
+    def forward(ctx, feat, out, pix, gid, near, cap):
+        ctx.save_for_backward(feat)
+        ctx.meta = (pix, gid, out.shape[1], near, cap)
+        o = torch.from_numpy(out).to(feat.device, feat.dtype)
+        return tuple(o[..., a:b].squeeze(-1).contiguous() if b - a == 1 else o[..., a:b].contiguous()
+                     for a, b in ((0, 3), (3, 4), (4, 5), (5, 6), (6, 9), (9, 10)))  # fmt: skip
+
+    @staticmethod
+    def backward(ctx, g_rgb, g_acc, g_dep, g_med, g_nrm, g_dist):
+        (feat,) = ctx.saved_tensors
+        pix, gid, W, near, cap = ctx.meta
+        grads = (g_rgb, g_acc, g_dep, g_med, g_nrm, g_dist)
+        n_img = next(x.shape[0] * x.shape[1] for x in grads if x is not None)
+
+        def arr(t, *shape):
+            if t is None:
+                return np.zeros((n_img, *shape))
+            return np.ascontiguousarray(t.detach().cpu().double().numpy().reshape(n_img, *shape))
+
+        f64 = np.ascontiguousarray(feat.detach().cpu().double().numpy())
+        grad = np.zeros_like(f64)
+        if len(pix):
+            _get_numba_kernels()[2](f64, pix, gid, int(W), np.zeros(3), float(near), int(cap), arr(g_rgb, 3),
+                                    arr(g_acc), arr(g_dep), arr(g_med), arr(g_nrm, 3), arr(g_dist), grad)  # fmt: skip
+        return torch.from_numpy(grad).to(feat.device, feat.dtype), None, None, None, None, None
+
+
+def _render_numba_grad(g: Gaussians, K, c2w, W, H, background, near, far, cap) -> RenderOutput:
+    """Differentiable numba path: features with autograd (cheap, per surfel), the per-pair work
+    (forward raster, backward compositing) in compiled loops."""
+    proj = project(g, K, c2w)
+    out, ncon, vis, pix, gid = _numba_raster(proj, W, H, near, far, cap, write_pairs=True)
+    feat = _surfel_features(proj).T  # (N,22) view: one row per surfel
+    bg = np.asarray(background, float)
+    rgb, alpha, depth, med, nrm, dist = _CompositeFn.apply(feat, out, pix, gid, near, cap)
+    rgb = rgb + (1 - alpha)[..., None] * torch.as_tensor(bg, dtype=g.dtype, device=g.device)
+    return RenderOutput(
+        rgb=rgb,
+        alpha=alpha,
+        depth=depth,
+        median_depth=med,
+        normals=nrm,
+        distortion=dist,
+        n_contrib=torch.from_numpy(ncon).to(g.device),
+        visible=torch.from_numpy(vis).to(g.device),
+    )
+
+
 def _render_numba(g: Gaussians, K, c2w, W, H, background, near, far, cap) -> RenderOutput:
+    if torch.is_grad_enabled() and any(t.requires_grad for t in g.params().values()):
+        return _render_numba_grad(g, K, c2w, W, H, background, near, far, cap)
     with torch.no_grad():
         proj = project(g.detach(), K, c2w)
     out, ncon, vis, _, _ = _numba_raster(proj, W, H, near, far, cap, write_pairs=False)

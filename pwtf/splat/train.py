@@ -46,8 +46,11 @@ class SplatTrainConfig:
     """Seeds the view order and the split sampling."""
     num_threads: int = 1
     """torch.set_num_threads for the fit: one thread beat two on the project's 2-core machines."""
-    backend: str = "torch"
-    """Differentiable renderer backend: "torch" (CPU/CUDA). gsplat has its own trainer needs."""
+    backend: str = "auto"
+    """Differentiable renderer backend: "torch" (CPU/CUDA, the reference), "numba" (CPU: compiled
+    forward and backward per pair, same rules and gradients as torch; on cucumber_basket_s0's default
+    fit 2.3x less CPU per step) or "auto" (numba on CPU where installed, else torch). gsplat has its
+    own trainer needs."""
     device: str = "cpu"
     """Where tensors live ("cpu" or "cuda")."""
     background: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -131,20 +134,25 @@ class SplatTrainConfig:
 
 # --- image metrics ------------------------------------------------------------------------------
 def _gauss_window(size: int = 11, sigma: float = 1.5, dtype=torch.float32, device="cpu") -> Tensor:
+    """(size,) normalised 1-D Gaussian: the 2-D SSIM window is its outer product."""
     x = torch.arange(size, dtype=dtype, device=device) - (size - 1) / 2
     g = torch.exp(-(x**2) / (2 * sigma**2))
-    g = g / g.sum()
-    return (g[:, None] * g[None, :])[None, None].repeat(3, 1, 1, 1)
+    return g / g.sum()
 
 
 def ssim(a: Tensor, b: Tensor) -> Tensor:
-    """Mean SSIM of two (H,W,3) images in [0,1] (11x11 Gaussian window, sigma 1.5, valid region)."""
-    x, y = a.permute(2, 0, 1)[None], b.permute(2, 0, 1)[None]
-    w = _gauss_window(dtype=a.dtype, device=a.device)
-    mx, my = F.conv2d(x, w, groups=3), F.conv2d(y, w, groups=3)
-    sxx = F.conv2d(x * x, w, groups=3) - mx * mx
-    syy = F.conv2d(y * y, w, groups=3) - my * my
-    sxy = F.conv2d(x * y, w, groups=3) - mx * my
+    """Mean SSIM of two (H,W,3) images in [0,1] (11x11 Gaussian window, sigma 1.5, valid region).
+
+    The window is separable, so the five local moments are filtered in one grouped call per axis
+    (11 + 11 taps instead of 121: the 2-D convolutions were ~1/3 of a CPU training step)."""
+    x, y = a.permute(2, 0, 1), b.permute(2, 0, 1)
+    maps = torch.cat([x, y, x * x, y * y, x * y])[None]  # (1,15,H,W)
+    g = _gauss_window(dtype=a.dtype, device=a.device)
+    c = maps.shape[1]
+    f = F.conv2d(maps, g.view(1, 1, -1, 1).repeat(c, 1, 1, 1), groups=c)
+    f = F.conv2d(f, g.view(1, 1, 1, -1).repeat(c, 1, 1, 1), groups=c)[0]
+    mx, my, exx, eyy, exy = f[0:3], f[3:6], f[6:9], f[9:12], f[12:15]
+    sxx, syy, sxy = exx - mx * mx, eyy - my * my, exy - mx * my
     c1, c2 = 0.01**2, 0.03**2
     s = ((2 * mx * my + c1) * (2 * sxy + c2)) / ((mx * mx + my * my + c1) * (sxx + syy + c2))
     return s.mean()
@@ -415,12 +423,25 @@ class _AppearanceState:
             self.optimizer.load_state_dict(opt_state)
 
 
+def _auto_backend(device: str) -> str:
+    if torch.device(device).type != "cpu":
+        return "torch"
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return "torch"
+    return "numba"
+
+
 def _fit(images, K, c2ws, init_points, init_colors, cfg, callback, history):
     from tqdm.auto import tqdm
 
-    if cfg.backend not in ("torch", "gsplat"):
+    if cfg.backend == "auto":
+        cfg = dataclasses.replace(cfg, backend=_auto_backend(cfg.device))
+    if cfg.backend not in ("torch", "numba", "gsplat"):
         raise StageError(
-            STAGE, f"splat training needs a differentiable backend ('torch' or 'gsplat'), not {cfg.backend!r}"
+            STAGE,
+            f"splat training needs a differentiable backend ('torch', 'numba' or 'gsplat'), not {cfg.backend!r}",
         )
     dev = torch.device(cfg.device)
     imgs, Ks, cams = _prep_views(images, K, c2ws, dev)

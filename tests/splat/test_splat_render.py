@@ -152,6 +152,35 @@ def test_gradients_match_finite_differences():
         assert err < 1e-5 * max(1.0, scale), (name, err, scale)
 
 
+@pytest.mark.parametrize("sh_degree", [0, 1])
+def test_numba_gradients_match_torch(sh_degree):
+    """The compiled backward (numba backend with autograd on) gives torch's gradients for every
+    parameter through every output (rgb over a background, alpha, depth, median depth, normals,
+    distortion), float64, 600 surfels at 64x48; its forward matches the forward-only kernel."""
+    g = _scene(seed=4, sh_degree=sh_degree, dtype=torch.float64)
+    gen = torch.Generator().manual_seed(1)
+    ws = [torch.rand(H, W, *s, generator=gen, dtype=torch.float64) for s in ((3,), (), (), (), (3,), ())]
+    bg = (0.2, 0.5, 0.9)
+    grads, outs = {}, {}
+    for backend in ("torch", "numba"):
+        gg = g.clone().requires_grad_()
+        o = render(gg, K, C2W, W, H, backend=backend, background=bg)
+        parts = (o.rgb, o.alpha, o.depth, o.median_depth, o.normals, 10 * o.distortion)
+        sum((x * w).sum() for x, w in zip(parts, ws)).backward()
+        grads[backend] = {k: v.grad for k, v in gg.params().items()}
+        outs[backend] = o
+    plain = render(g, K, C2W, W, H, backend="numba", background=bg)
+    for k in KEYS:
+        assert torch.equal(getattr(outs["numba"], k), getattr(plain, k)), k
+    for name, ref in grads["torch"].items():
+        if not getattr(g, name).numel():
+            continue
+        got = grads["numba"][name]
+        scale = float(ref.abs().max())
+        assert scale > 1e-3, name  # the loss really depends on it
+        assert float((got - ref).abs().max()) < 1e-7 * scale, (name, float((got - ref).abs().max()), scale)
+
+
 def test_median_depth_matches_pybullet_mesh():
     """Dense surfels on a tilted box vs pybullet's depth render of the same box.
 

@@ -191,7 +191,7 @@ def test_ssim_and_depth_normals():
     assert torch.allclose(n[1:-1, 1:-1], torch.tensor([0.0, 0.0, 1.0]), atol=1e-5)
 
 
-def test_forward_only_backend_is_refused(scene):
+def test_unknown_backend_is_refused(scene):
     s = scene
     with pytest.raises(StageError, match="differentiable"):
         fit(
@@ -200,5 +200,27 @@ def test_forward_only_backend_is_refused(scene):
             s["c2ws"][:1],
             s["pts"][:20],
             s["cols"][:20],
-            _cfg(iterations=1, backend="numba"),
+            _cfg(iterations=1, backend="opengl"),
         )
+
+
+def test_numba_and_torch_fits_agree(scene):
+    """The compiled backward trains like the torch reference: 30 steps with density control and the
+    regularisers, the same per-step losses (float32 forward vs float64 pair maths) and surfel count."""
+    s, test = scene, scene["test"]
+    args = (s["imgs"][~test][:, ::2, ::2], s["K"] * [[0.5], [0.5], [1]], s["c2ws"][~test], s["pts"][:400],
+            s["cols"][:400])  # fmt: skip
+    kw = dict(iterations=30, densify_from_iter=5, densify_until_iter=25, densify_every=10, reg_from_iter=10)
+    hist, out = {}, {}
+    for backend in ("torch", "numba"):
+        hist[backend] = []
+        out[backend] = fit(*args, _cfg(**kw, backend=backend), history=hist[backend])
+    lt = np.array([h["loss"] for h in hist["torch"]])
+    ln = np.array([h["loss"] for h in hist["numba"]])
+    assert np.abs(lt - ln).max() < 2e-3, np.abs(lt - ln).max()  # measured 1.1e-5
+    a, b = out["torch"], out["numba"]
+    assert len(a) == len(b) > 400  # density control made the same choices
+    init = torch.as_tensor(args[3], dtype=torch.float32)
+    moved = float((a.means[:400] - init).norm(dim=1).median())
+    apart = float((a.means - b.means).norm(dim=1).median())
+    assert apart < 0.05 * moved, (apart, moved)
