@@ -30,14 +30,8 @@ SPACING = 0.10
 LEVEL_TOL = 0.04
 UPRIGHT_TOL = math.radians(20.0)
 REGION = (0.34, 0.9, -0.28, 0.3)
-TURN_W = 1.5
-"""Metres of carry cost per radian the held shoe still has to turn. The turn is the long part (an
-action turns the hand at most 0.2 rad but moves it up to 0.1 m, and a pair can need half a turn:
-15 steps), so a radian weighs more than a metre: the oracle's CEM, which picks the best of each
-group of sampled actions, then selects mostly on the turn and the shoe turns near the bound while
-it is carried (at 0.3 m/rad it turned 0.06-0.1 rad a step in the ground-truth-twin suite)."""
-APPROACH_TURN_W = 1.5
-"""Metres of approach cost per radian the hand still has to turn to the planned grasp yaw."""
+BOTTLENECK_W = 1.0
+"""Weight of the slowest of move across, move up/down and turn in :func:`_steps` (their sum 0.5)."""
 TILT_W = 0.1
 """Metres of cost per radian of hand tilt (a tilted hand tips the shoe and turns less)."""
 APPROACH_YAW_SLACK = 0.2
@@ -51,13 +45,31 @@ CARRY_HOVER = 0.05
 onto its spot only once turned within :data:`CARRY_TURN_GATE` (a shoe put down across its
 partner's side knocked the partner away in the suite)."""
 CARRY_TURN_GATE = 0.5
-APPROACH_NORM = 2.0 + APPROACH_TURN_W * math.pi
-"""Approach cost that maps to zero (above any cost on the table: the approach is never flat)."""
+LOW_W = 2.0
+"""Extra metres of approach cost per metre the open hand is below its travel height while away
+from the shoe (it rose last, and swept a placed shoe off its spot, in the suite)."""
 WRIST_LIMIT = 2.8973 - 0.25
 """|panda_joint7| the plan keeps to (the joint's limit less a margin; the arm's other joints
 turn the hand a little too). The hand's yaw turns by about minus the wrist joint's turn."""
 TURN_STEP, MOVE_STEP = 0.2, 0.1
 """An action's bounds (rad, m), to count a plan's steps (see :data:`pwtf.sim.actions.ACTION_SCALE`)."""
+
+
+def _steps(across: float, vertical: float, turn: float) -> float:
+    """Cost in steps of a horizontal move (m), a vertical one (m) and a turn (rad) still to do,
+    at the action's bounds (they go on at once, in separate action dimensions): the slowest of
+    the three (:data:`BOTTLENECK_W`) plus half their sum. The oracle's CEM picks the best of each
+    group of sampled actions, which shifts the sampling mean about as far in total whichever
+    dimensions the cost weighs; weighing the bottleneck most spends that on what limits the step
+    count (a fixed 0.3 m/rad turned a carried shoe 0.06-0.1 rad a step; 1.5 m/rad turned it 0.16
+    but moved it 3 cm a step, 0.5 m/rad 0.1 rad and 7 cm)."""
+    a, v, t = across / MOVE_STEP, vertical / MOVE_STEP, turn / TURN_STEP
+    return BOTTLENECK_W * max(a, v, t) + 0.5 * (a + v + t)
+
+
+APPROACH_NORM = _steps(1.2, 1.0, math.pi)
+"""Approach cost that maps to zero (above any cost on the table: the approach is never flat)."""
+CARRY_NORM = _steps(0.8, 0.4, 2 * math.pi)
 PAIR_NAMES = ["red", "blue"]
 """Colour names of :data:`PAIR_COLOURS`, for the subtasks."""
 PAIR_COLOURS = [((0.75, 0.1, 0.1), (0.9, 0.25, 0.2)), ((0.1, 0.3, 0.75), (0.2, 0.45, 0.9))]
@@ -189,17 +201,19 @@ def _plan(state: SceneState, goal: dict, k: int) -> _Plan:
     return _Plan(mover, keep, target, False, t, g)
 
 
-def _carry_cost(pos, target, turn: float) -> float:
-    """:func:`pwtf.tasks.more_common.funnel_cost` of the carried shoe, held up at
-    :data:`CARRY_HOVER` until it is near its spot and turned within :data:`CARRY_TURN_GATE`."""
+def _carry_cost(pos, target, turn: float, tilt: float) -> float:
+    """Cost (:func:`_steps`) of the carried shoe on its way to ``target`` (as
+    :func:`pwtf.tasks.more_common.funnel_cost`), held up at :data:`CARRY_HOVER` until it is near
+    its spot and turned within :data:`CARRY_TURN_GATE`, with ``turn`` still to go."""
     pos, target = np.asarray(pos, float), np.asarray(target, float)
     dxy = float(np.hypot(*(pos[:2] - target[:2])))
     hover = min(CARRY_HOVER, 2.0 * max(dxy + 0.06 * max(abs(turn) - CARRY_TURN_GATE, 0.0) - 0.02, 0.0))
-    return dxy + abs(float(pos[2]) - (float(target[2]) + hover)) + hover
+    vertical = abs(float(pos[2]) - (float(target[2]) + hover)) + hover + TILT_W * tilt
+    return _steps(dxy, vertical, abs(turn))
 
 
 def _approach_cost(state: SceneState, grasp, grasp_turn: float, tilt: float) -> float:
-    """Metres-like cost of the open gripper coming down onto ``grasp`` from above, turned by
+    """Cost (:func:`_steps`) of the open gripper coming down onto ``grasp`` from above, turned by
     ``grasp_turn`` still to go: it comes down only once above the shoe and turned across it."""
     from pwtf.tasks.more_common import OPEN_WIDTH
 
@@ -209,10 +223,13 @@ def _approach_cost(state: SceneState, grasp, grasp_turn: float, tilt: float) -> 
     dxy = float(np.hypot(*(ee[:2] - g[:2])))
     yaw_err = max(abs(grasp_turn) - APPROACH_YAW_SLACK, 0.0)
     hover = min(HOVER, 2.0 * max(dxy + 0.06 * yaw_err - 0.015, 0.0))
-    cost = dxy + abs(float(ee[2]) - (float(g[2]) + hover)) + hover + APPROACH_TURN_W * yaw_err + TILT_W * tilt
+    dz = float(ee[2]) - (float(g[2]) + hover)
+    vertical = abs(dz) + hover + TILT_W * tilt
+    if dxy > 0.05:
+        vertical += LOW_W * max(-dz, 0.0)
     if state.robot.gripper_width < OPEN_WIDTH:
-        cost += 0.03
-    return cost
+        vertical += 0.03
+    return _steps(dxy, vertical, yaw_err)
 
 
 @register_task
@@ -275,8 +292,8 @@ class PairShoes(Task):
         if not plan.held:
             cost = _approach_cost(state, _grasp_point(state, plan.mover), plan.grasp_turn, tilt)
             return False, staged(False, 1.0 - cost / APPROACH_NORM, 0.0)
-        cost = _carry_cost(m.position, plan.target, plan.turn) + TURN_W * abs(plan.turn) + TILT_W * tilt
-        return True, staged(True, 0.0, 1.0 - cost / (0.8 + TURN_W * 2 * math.pi))
+        cost = _carry_cost(m.position, plan.target, plan.turn, tilt)
+        return True, staged(True, 0.0, 1.0 - cost / CARRY_NORM)
 
     def subtasks(self, goal: dict) -> list[str]:
         """Per pair (the goal's order, as the progress takes them): grasp one shoe, put it beside
