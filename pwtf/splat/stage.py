@@ -295,9 +295,9 @@ def main(poses_dir, out_dir, cfg: SplatStageConfig | None = None, gt_dir=None) -
     work = Path(cfg.work_dir) / _work_key(poses_dir, cfg)
     bg = background_colour(imgs, cfg.background)
     train_cfg = dataclasses.replace(cfg.train, checkpoint_dir=str(work), background=bg)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     gaussians, app = fit_scene(imgs, K, c2ws, xyz, rgb, train_cfg)
-    fit_time = time.perf_counter() - t0
+    fit_time, fit_cpu = time.perf_counter() - t0, time.process_time() - c0
     if not np.isfinite(gaussians.means.detach().cpu().numpy()).all():
         raise StageError(STAGE, "the fit diverged (NaN surfels)", fix="lower the learning rates")
     held_imgs, held_K, held_c2w = _load_images(cams, poses_dir, held_idx, cfg.eval_width)
@@ -317,6 +317,10 @@ def main(poses_dir, out_dir, cfg: SplatStageConfig | None = None, gt_dir=None) -
         "psnr_train": train_ev["psnr"],
         "num_gaussians": int(gaussians.means.shape[0]),
         "fit_time_s": round(fit_time, 2),
+        # CPU seconds of this process (all threads): on a shared machine wall time says little, and
+        # with num_threads torch threads the idle wall time is about fit_cpu_s / num_threads
+        "fit_cpu_s": round(fit_cpu, 2),
+        "fit_threads": int(cfg.train.num_threads),
         "peak_memory_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
         "train_views": len(train_idx),
         "held_out_views": held_idx,

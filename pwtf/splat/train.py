@@ -124,6 +124,16 @@ class SplatTrainConfig:
     clamp_render: bool = False
     """Clamp the rendered frame to [0,1] in the loss, as the camera clips (saturated pixels then
     pull no colour above white)."""
+    hull_alpha_lambda: float = 0.0
+    """Weight of an opacity prior: inside the image of the initial points' convex hull (eroded by
+    ``hull_erode_px``) the render should be opaque, mean (1 - alpha) there is added to the loss from
+    ``hull_alpha_from_iter`` on. A learned background the colour of a textureless surface (white
+    board squares on a white backdrop) otherwise lets the fit leave that surface transparent.
+    0 = off."""
+    hull_erode_px: int = 2
+    """Pixels trimmed off each view's hull mask (its edge is the least certain)."""
+    hull_alpha_from_iter: int = 100
+    """First step of the opacity prior."""
     checkpoint_dir: str | None = None
     """Folder for the resumable checkpoint; None disables checkpoints."""
     checkpoint_every: int = 500
@@ -423,6 +433,33 @@ class _AppearanceState:
             self.optimizer.load_state_dict(opt_state)
 
 
+def hull_masks(points, Ks: Tensor, cams: Tensor, W: int, H: int, erode_px: int = 2) -> Tensor:
+    """(V,H,W) bool: pixels inside the projected convex hull of ``points`` (N,3) in each view
+    (points behind a camera are left out), eroded by ``erode_px``."""
+    import cv2
+
+    pts = np.asarray(points, float)
+    out = np.zeros((len(cams), H, W), np.uint8)
+    kernel = np.ones((2 * erode_px + 1, 2 * erode_px + 1), np.uint8) if erode_px > 0 else None
+    for v in range(len(cams)):
+        c2w = cams[v].detach().cpu().double().numpy()
+        Kv = Ks[v].detach().cpu().double().numpy()
+        pc = (pts - c2w[:3, 3]) @ c2w[:3, :3]
+        pc = pc[pc[:, 2] > 1e-3]
+        if len(pc) < 3:
+            continue
+        uv = pc @ Kv.T
+        uv = uv[:, :2] / uv[:, 2:]
+        uv = uv[np.isfinite(uv).all(1) & (np.abs(uv) < 1e5).all(1)]
+        if len(uv) < 3:
+            continue
+        hull = cv2.convexHull(np.round(uv).astype(np.int32))
+        cv2.fillConvexPoly(out[v], hull, 1)
+        if kernel is not None:
+            out[v] = cv2.erode(out[v], kernel)
+    return torch.from_numpy(out.astype(bool)).to(cams.device)
+
+
 def _auto_backend(device: str) -> str:
     if torch.device(device).type != "cpu":
         return "torch"
@@ -446,6 +483,7 @@ def _fit(images, K, c2ws, init_points, init_colors, cfg, callback, history):
     dev = torch.device(cfg.device)
     imgs, Ks, cams = _prep_views(images, K, c2ws, dev)
     V, H, W, _ = imgs.shape
+    hulls = hull_masks(init_points, Ks, cams, W, H, cfg.hull_erode_px) if cfg.hull_alpha_lambda > 0 else None
     radius = scene_radius(cams.cpu(), init_points)
     gen = torch.Generator().manual_seed(cfg.seed)
     g = from_points(
@@ -512,6 +550,10 @@ def _fit(images, K, c2ws, init_points, init_colors, cfg, callback, history):
         s = ssim(pred, gt)
         loss = (1 - cfg.ssim_lambda) * l1 + cfg.ssim_lambda * (1 - s)
         stats = {"iteration": it, "l1": float(l1.detach()), "ssim": float(s.detach())}
+        if hulls is not None and it >= cfg.hull_alpha_from_iter and bool(hulls[v].any()):
+            hull_loss = (1 - out.alpha[hulls[v]]).mean()
+            loss = loss + cfg.hull_alpha_lambda * hull_loss
+            stats["hull_alpha"] = float(hull_loss.detach())
         if it >= cfg.reg_from_iter and (cfg.normal_lambda > 0 or cfg.dist_lambda > 0):
             surf_depth = (1 - cfg.depth_ratio) * out.depth + cfg.depth_ratio * out.median_depth
             n_surf = depth_normals(surf_depth, Ks[v], cams[v]) * out.alpha.detach()[..., None]

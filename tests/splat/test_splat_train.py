@@ -9,6 +9,7 @@ import torch
 from pwtf import geometry
 from pwtf.io import StageError
 from pwtf.splat.model import from_points
+from pwtf.splat.render import render
 from pwtf.splat.train import SplatTrainConfig, depth_normals, evaluate, fit, ssim
 
 WHITE = (1.0, 1.0, 1.0)  # TinyRenderer's empty background
@@ -224,3 +225,46 @@ def test_numba_and_torch_fits_agree(scene):
     moved = float((a.means[:400] - init).norm(dim=1).median())
     apart = float((a.means - b.means).norm(dim=1).median())
     assert apart < 0.05 * moved, (apart, moved)
+
+
+def test_hull_masks_cover_the_projected_points():
+    """A square of points seen from above fills its projected square (eroded), nothing else; points
+    behind the camera are ignored."""
+    from pwtf.splat.train import hull_masks
+
+    g = np.linspace(-0.1, 0.1, 11)
+    pts = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+    pts = np.c_[pts, np.zeros(len(pts))]
+    behind = np.array([[3.0, 3.0, 2.0]])  # above the camera at z = 1: behind it
+    K = torch.tensor(geometry.intrinsics(100.0, 100.0, 31.5, 23.5), dtype=torch.float32)
+    c2w = torch.tensor(geometry.look_at([0, 0, 1.0], [0, 0, 0], up=(0, 1, 0)), dtype=torch.float32)
+    m = hull_masks(np.r_[pts, behind], K[None], c2w[None], 64, 48, erode_px=1)[0].numpy()
+    # the square spans 0.2 m at 1 m with f = 100: 20 px wide, centred on the principal point
+    assert m[23, 31] and m.sum() == pytest.approx(19 * 19, abs=25)
+    ys, xs = np.nonzero(m)
+    assert abs(xs.mean() - 31.5) < 1 and abs(ys.mean() - 23.5) < 1
+
+
+def test_hull_alpha_prior_makes_the_table_opaque(scene):
+    """With a learned background (white, as the backdrop), the opacity prior leaves fewer see-through
+    pixels inside the hull of the points than a fit without it."""
+    from pwtf.splat.train import hull_masks
+
+    s, test = scene, scene["test"]
+    imgs, K, c2ws = s["imgs"][~test][:, ::2, ::2], s["K"] * [[0.5], [0.5], [1]], s["c2ws"][~test]
+    args = (imgs, K, c2ws, s["pts"][:400], s["cols"][:400])
+    kw = dict(iterations=60, densify_from_iter=20, densify_until_iter=50, densify_every=20, reg_from_iter=30,
+              learn_background=True, hull_alpha_from_iter=0)  # fmt: skip
+    H, W = imgs.shape[1:3]
+    Ks = torch.tensor(K, dtype=torch.float32).expand(len(c2ws), 3, 3)
+    masks = hull_masks(args[3], Ks, torch.tensor(c2ws, dtype=torch.float32), W, H)
+    holes = {}
+    for lam in (0.0, 0.5):
+        g = fit(*args, _cfg(**kw, hull_alpha_lambda=lam))
+        a = [
+            render(g, K, c2ws[v], W, H, backend="numba").alpha.numpy()[masks[v].numpy()]
+            for v in range(len(c2ws))
+        ]
+        holes[lam] = float((np.concatenate(a) < 0.5).mean())
+    print(holes)
+    assert holes[0.5] < 0.5 * holes[0.0] + 1e-3

@@ -82,7 +82,7 @@ def test_stage_writes_outputs_and_clears_psnr_floor(posed, tmp_path):
     for name in ("gaussians.ply", "metrics.json", "preview.png", "appearance.json"):
         assert (out / name).is_file(), name
     saved = json.loads((out / "metrics.json").read_text())
-    for key in ("psnr", "psnr_raw", "ssim", "num_gaussians", "fit_time_s", "peak_memory_mb"):
+    for key in ("psnr", "psnr_raw", "ssim", "num_gaussians", "fit_time_s", "fit_cpu_s", "peak_memory_mb"):
         assert key in saved, key
     g = read_ply(out / "gaussians.ply")
     assert len(g) == saved["num_gaussians"] > 0
