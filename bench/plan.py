@@ -69,6 +69,50 @@ def _mean_phases(results) -> dict[str, float]:
     return {k: round(1000 * float(np.mean([r.timings_s.get(k, 0.0) for r in results])), 2) for k in keys}
 
 
+def _compare(args, twin_json, state, view, cfg) -> dict:
+    """The planning step with the default ActionConfig and with ``--compare`` overrides, on two
+    pools, interleaved ``--reps`` times: workers' CPU seconds per step (min), wall, ratio."""
+    import dataclasses
+
+    from pwtf.plan.cem import cem
+    from pwtf.sim.actions import ActionConfig
+    from pwtf.sim.layered import LayeredRenderer
+    from pwtf.sim.pool import make_runner
+    from pwtf.vlm import RandomCritic
+
+    over = {}
+    for kv in args.compare:
+        key, _, value = kv.partition("=")
+        over[key] = (
+            None if value.lower() == "none" else type(getattr(ActionConfig(), key) or 0.0)(float(value))
+        )
+    settings = {"default": ActionConfig(), "compare": dataclasses.replace(ActionConfig(), **over)}
+    pools = {k: make_runner(twin_json, args.workers, a, LayeredRenderer()) for k, a in settings.items()}
+    cpu: dict = {k: [] for k in pools}
+    wall: dict = {k: [] for k in pools}
+    try:
+        for _ in range(max(1, args.reps)):
+            for k, pool in pools.items():
+                t0 = time.perf_counter()
+                res = cem(pool, state, RandomCritic(seed=0), "i", "s", view, cfg, np.random.default_rng(0))
+                wall[k].append(time.perf_counter() - t0 - res.timings_s["critic"])
+                cpu[k].append(res.timings_s["cpu"])
+    finally:
+        for pool in pools.values():
+            pool.close()
+    out = {
+        k: {
+            "action": dataclasses.asdict(settings[k]),
+            "cpu_s_in_workers_min": round(min(cpu[k]), 2),
+            "estimate_s_on_idle_cores": round(min(cpu[k]) / args.workers, 2),
+            "wall_s_excluding_critic_min": round(min(wall[k]), 2),
+        }
+        for k in pools
+    }
+    out["cpu_ratio_default_over_compare"] = round(min(cpu["default"]) / min(cpu["compare"]), 3)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--twin", default="", help="twin.json to plan in (default: see the module doc)")
@@ -81,6 +125,16 @@ def main() -> None:
     ap.add_argument("--serial-rollouts", type=int, default=30, help="candidates timed serially")
     ap.add_argument("--target-s", type=float, default=10.0)
     ap.add_argument("--json", default="", help="also write the figures to this JSON file")
+    ap.add_argument(
+        "--compare",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="ActionConfig overrides for a second pool in the same run (e.g. solver_iterations=50, "
+        "pybullet's default): both run the planning step --reps times, interleaved; printed: "
+        "the workers' CPU per step of each (min over reps) and their ratio",
+    )
+    ap.add_argument("--reps", type=int, default=1, help="planning steps per setting with --compare")
     args = ap.parse_args()
 
     import torch
@@ -181,6 +235,8 @@ def main() -> None:
                 t0 = time.perf_counter()
                 res = cem(runner, state, RandomCritic(seed=0), "i", "s", view, cfg, np.random.default_rng(0))
                 wall = time.perf_counter() - t0
+        if args.compare and args.workers > 0:
+            fig["compare"] = _compare(args, twin_json, state, view, cfg)
         plan_s = wall - res.timings_s["critic"]
         n = res.rollouts
         idle_est = res.timings_s["cpu"] / max(1, args.workers)  # CPU seconds the workers used
