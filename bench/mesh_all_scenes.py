@@ -26,7 +26,8 @@ wrong thing or fail; the column ``click layout`` says ``same`` or which task obj
 
 ``--times`` reads runner logs' ``END <scene> rc=<rc> wall=<s>s [stages=a+b+...]`` lines: the exit
 status and wall time of each ``dvc repro --single-item <stage>@<scene> ...`` call; the column
-``ran`` lists the stages whose outputs exist. Prints the table as Markdown (one row per scene,
+``ran`` lists the stages whose outputs exist; ``commit`` is the END line's ``commit=<hash>`` (where the
+runner wrote one) of the scene's latest call that ran splat or mesh, ``?`` otherwise. Prints the table as Markdown (one row per scene,
 then min / median / max per column and profile, then the misses) and writes it to ``--out``.
 """
 
@@ -70,14 +71,16 @@ def _json(path: Path) -> dict | None:
     return json.loads(path.read_text()) if path.is_file() else None
 
 
-def read_times(logs: list[Path]) -> dict[str, list[tuple[str, int, float]]]:
-    """{scene: [(stages, rc, wall seconds), ...]} from runner logs, in log order."""
+def read_times(logs: list[Path]) -> dict[str, list[tuple[str, int, float, str | None]]]:
+    """{scene: [(stages, rc, wall seconds, commit or None), ...]} from runner logs, in log order."""
     out: dict[str, list] = {}
     for log in logs:
         for line in Path(log).read_text().splitlines():
-            m = re.match(r"END (\S+) rc=(\d+) wall=(\d+)s(?: stages=(\S+))?", line)
+            m = re.match(r"END (\S+) rc=(\d+) wall=(\d+)s(?: stages=(\S+))?(?:.*? commit=(\w+))?", line)
             if m:
-                out.setdefault(m.group(1), []).append((m.group(4) or "?", int(m.group(2)), float(m.group(3))))
+                out.setdefault(m.group(1), []).append(
+                    (m.group(4) or "?", int(m.group(2)), float(m.group(3)), m.group(5))
+                )
     return out
 
 
@@ -148,10 +151,15 @@ def scene_row(ws: Path, scene: str, times: dict, targets: dict) -> dict:
     row = {"scene": scene, "fail": [], "miss": []}
     row["ran"] = [st for st in STAGES if (d / st / scene).is_dir() and any((d / st / scene).iterdir())]
     calls = times.get(scene, [])
+    if any(c[3] for c in calls):  # a runner that records commits reran the scene: its calls decide
+        calls = [c for c in calls if c[3]]
     # the latest call of each stage group decides; a failure that a later call fixed is not reported
     last = {}
-    for st, rc, wall in calls:
+    row["commit"] = None  # the code of the latest call that ran splat or mesh
+    for st, rc, wall, commit in calls:
         last[st] = (rc, wall)
+        if commit and {"splat", "mesh"} & set(st.split("+")):
+            row["commit"] = commit
     for st, (rc, _) in last.items():
         if rc:
             # dvc repro stops at the first failing stage: the first one up to the call's last
@@ -222,7 +230,7 @@ def table(rows: list[dict]) -> str:
     head = (
         ["scene", "profile"]
         + (["click layout"] if layouts else [])
-        + ["ran", "rc"]
+        + ["ran", "rc", "commit"]
         + [c[1] for c in COLUMNS]
         + ["misses (PSNR / depth / chamfer)"]
     )
@@ -232,7 +240,7 @@ def table(rows: list[dict]) -> str:
             continue
         ran = "+".join(st.replace("twin_metrics", "tm").replace("twin_gt", "gt") for st in r["ran"]) or "–"
         cells = [r["scene"], r["profile"]] + ([r.get("layout", "?")] if layouts else [])
-        cells += [ran, _cell(r["rc"], None)]
+        cells += [ran, _cell(r["rc"], None), r.get("commit") or "?"]
         cells += [_cell(r.get(k), f) for k, _, f in COLUMNS]
         notes = r["fail"] + r["miss"]
         cells.append("ok" if not notes else "; ".join(r["fail"] + r["miss"]))
@@ -244,7 +252,7 @@ def table(rows: list[dict]) -> str:
         if not group:
             continue
         for name, fn in (("min", np.min), ("median", np.median), ("max", np.max)):
-            cells = [f"*{name}*", profile] + ([""] if layouts else []) + [f"{len(group)} scenes", ""]
+            cells = [f"*{name}*", profile] + ([""] if layouts else []) + [f"{len(group)} scenes", "", ""]
             for k, _, f in COLUMNS:
                 vals = [r[k] for r in group if r.get(k) is not None]
                 cells.append(_cell(float(fn(vals)) if vals else None, f))
