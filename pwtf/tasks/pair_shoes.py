@@ -46,8 +46,9 @@ onto its spot only once turned within :data:`CARRY_TURN_GATE` (a shoe put down a
 partner's side knocked the partner away in the suite)."""
 CARRY_TURN_GATE = 0.5
 LOW_W = 2.0
-"""Extra metres of approach cost per metre the open hand is below its travel height while away
-from the shoe (it rose last, and swept a placed shoe off its spot, in the suite)."""
+"""Extra metres of cost per metre the open hand (the carried shoe) is below its travel height
+while away from the shoe (its spot): it rose last and swept a placed shoe off its spot, and a
+shoe carried low pushed its partner away, in the suite."""
 WRIST_LIMIT = 2.8973 - 0.25
 """|panda_joint7| the plan keeps to (the joint's limit less a margin; the arm's other joints
 turn the hand a little too). The hand's yaw turns by about minus the wrist joint's turn."""
@@ -208,7 +209,10 @@ def _carry_cost(pos, target, turn: float, tilt: float) -> float:
     pos, target = np.asarray(pos, float), np.asarray(target, float)
     dxy = float(np.hypot(*(pos[:2] - target[:2])))
     hover = min(CARRY_HOVER, 2.0 * max(dxy + 0.06 * max(abs(turn) - CARRY_TURN_GATE, 0.0) - 0.02, 0.0))
-    vertical = abs(float(pos[2]) - (float(target[2]) + hover)) + hover + TILT_W * tilt
+    dz = float(pos[2]) - (float(target[2]) + hover)
+    vertical = abs(dz) + hover + TILT_W * tilt
+    if dxy > 0.05:
+        vertical += LOW_W * max(-dz, 0.0)
     return _steps(dxy, vertical, abs(turn))
 
 
