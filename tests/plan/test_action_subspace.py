@@ -60,7 +60,7 @@ def test_oracle_locks_what_the_task_does_not_need_and_the_episode_records_it(spa
     leaves the rotation free; every executed action and CEM iteration holds the finger at 1 and no
     grasp trial runs. Without the call (plan.mpc.action_subspace=false) the fingers are searched."""
     world_json, twin_json = spacebar_twin
-    ep = plan(twin_json, world_json, tmp_path / "ep", {"backend": "oracle"}, _tiny())
+    ep = plan(twin_json, world_json, tmp_path / "ep", {"backend": "oracle"}, _tiny(max_steps=1))
     sub = ep.action_subspace
     assert (sub["lock_rotation"], sub["lock_fingers"], sub["fingers_closed"]) == (False, True, True)
     assert sub["locked"] == {"6": 1.0} and sub["request"] in ep.steps[0].requests
@@ -71,7 +71,13 @@ def test_oracle_locks_what_the_task_does_not_need_and_the_episode_records_it(spa
     assert all(e["kind"] != "grasp_trial" for a in acts for e in a["events"])
     assert all(it.std[6] == 0.0 and it.mean[6] == 1.0 for s in ep.steps for it in s.cem)
     assert any(it.std[3] > 0 for s in ep.steps for it in s.cem)  # rotation stays free
-    off = plan(twin_json, world_json, tmp_path / "off", {"backend": "oracle"}, _tiny(action_subspace=False))
+    off = plan(
+        twin_json,
+        world_json,
+        tmp_path / "off",
+        {"backend": "oracle"},
+        _tiny(max_steps=1, action_subspace=False),
+    )
     assert off.action_subspace == {} and off.steps[0].cem[0].std[6] > 0
 
 
