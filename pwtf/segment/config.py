@@ -77,8 +77,11 @@ class SegmentConfig:
     labels cannot grow across the table's own bumps."""
 
     # ------------------------------------------------------------------ proposals
-    min_height: float = 0.006
-    """Faces at least this far above the table plane are 'above it' in the 2-D masks."""
+    min_height: float = 0.003
+    """Faces at least this far above the table plane are 'above it' in the 2-D masks (raised on a
+    noisy table, ``noise_min_height``). Was 6 mm: on the ci meshes a 14 mm drum stick comes out
+    mostly 3-10 mm high, 65 of its faces above 6 mm (play_drum_s1 / lowest_tune_s1 failed); 3 mm
+    changed nothing on cucumber_basket_s1, pair_shoes_s1, unplug_charger_s2 (ci)."""
     grow_height: float = 0.0025
     """After voting, labels spread over mesh edges to vertices at least this far above the plane
     (recovers eroded borders and low parts such as a basket's floor)."""
@@ -86,9 +89,10 @@ class SegmentConfig:
     """Neighbouring pixels whose depths differ by more than this (metres, scaled by depth/0.5 m)
     are not connected in a 2-D mask (occlusion boundaries split objects)."""
     erode_px: int = 2
-    """Masks are eroded by this many pixels before voting (the paper's code erodes too)."""
-    min_mask_px: int = 30
-    """2-D masks smaller than this are ignored."""
+    """Masks are eroded by this many pixels before voting (the paper's code erodes too); a mask that
+    erosion leaves under ``min_mask_px`` votes uneroded (thin objects)."""
+    min_mask_px: int = 15
+    """2-D masks smaller than this are ignored (was 30: a drum stick's pieces are 10-30 px)."""
     track_iou: float = 0.2
     """A view's mask joins the candidate whose faces it overlaps most if the IoU is at least this."""
     track_rings: int = 2
@@ -118,7 +122,28 @@ class SegmentConfig:
     color_min_area: float = 0.0015
     """Flat colour regions smaller than this (m^2) are ignored."""
     max_color_candidates: int = 4
-    """Keep at most this many colour regions (largest first)."""
+    """Keep at most this many colour regions: chromatic ones first, then grey ones, largest first
+    within each."""
+    color_min_chroma: float = 40.0
+    """A colour region whose mean colour's chroma (max - min channel, 0-255) is below this is grey
+    (the chessboard's squares, shadows) and ranked after the chromatic ones. Measured on ci
+    clean_up_s1: the tea spill 115, the board's squares 2-4; the board made the 4 largest colour
+    regions, so the spill was never proposed."""
+
+    split_touching: bool = True
+    """When the clicks (``points`` / ``pixels``) of two or more named objects are nearest the same
+    candidate (touching objects merged into one: a charger plugged into its power strip), split it
+    between them along the surface (:func:`pwtf.segment.proposals.split_candidate`) instead of
+    failing."""
+    split_crease_weight: float = 20.0
+    """In that split, a step across a crease (1 - cos of the angle between vertex normals) costs
+    this many times more than a flat step, so the parts meet where the surfaces meet."""
+    split_height_weight: float = 50.0
+    """... and a step's height change (m) costs this many metres of path: parts follow height
+    levels (a charger standing on its strip). Measured on ci unplug_charger_s2 (vertices within
+    5 mm of the true surface, precision/recall): crease only (weight 100) charger 0.25/0.81,
+    strip 0.37/0.73; with 50 x height charger 0.42/0.53, strip 0.41/0.93 (10: no change, 100:
+    charger 0.46/0.36)."""
 
     # ------------------------------------------------------------------ naming and outputs
     crop_size: int = 160

@@ -13,6 +13,9 @@ through per-pixel face ids) with components that run without a GPU:
    least ``vote_fraction`` of the views that see it.
 4. :func:`clean_labels` spreads labels over low, eroded borders, merges candidates joined above
    the table, keeps each label's largest connected part and returns stray faces to the background.
+5. :func:`color_regions` adds the flat off-colour regions on the table (a spill) as mesh-connected
+   parts of one colour: colour is a property of the vertices, so no view is needed, and the
+   chessboard's black and white squares do not swallow a spill into one track.
 """
 
 from __future__ import annotations
@@ -119,6 +122,10 @@ class MeshInfo:
         # table differs in one channel by far more than the table's own texture does.
         dist = (np.abs(smooth - self.table_rgb) / spread).max(1)
         self.vertex_color_distance = dist
+        self.vertex_rgb_smooth = smooth
+        """Vertex colours averaged over ``color_smooth_rings`` rings."""
+        self.color_spread = spread
+        """Per-channel robust spread of the table's smoothed colour."""
         self.vertex_odd_color = (dist > cfg.color_threshold) & (np.abs(self.vertex_height) < self.min_height)
         self.face_odd_color = self.vertex_odd_color[self.faces].sum(1) >= 2
 
@@ -249,6 +256,10 @@ def vote(renders: list[Render], tracks: list[Track], info: MeshInfo, cfg: Segmen
                 if m.view != v_i:
                     continue
                 px = ndimage.binary_erosion(m.pixels, structure, cfg.erode_px) if cfg.erode_px else m.pixels
+                if px.sum() < cfg.min_mask_px:
+                    # A thin object (a 14 mm drum stick is ~4 px wide in a 240 px orbit view):
+                    # erosion would remove it from every view, so its mask votes uneroded.
+                    px = m.pixels
                 if not px.any():
                     continue
                 verts = np.unique(info.faces[np.unique(r.face[px])])
@@ -369,6 +380,46 @@ def clean_labels(
     return out
 
 
+def color_regions(
+    flabels: np.ndarray, kinds: list[str], info: MeshInfo, cfg: SegmentConfig
+) -> tuple[np.ndarray, list[str]]:
+    """``flabels`` / ``kinds`` with one more label (kind 'color') per connected region of flat
+    off-colour faces not already labelled: faces joined over a shared edge when their colours
+    differ by at most ``color_threshold`` table spreads in every channel (a black square beside a
+    white one, or a spill beside the board, are separate regions). Regions under
+    ``min_candidate_faces`` are left out; area and count limits apply in
+    :func:`candidates_from_labels`."""
+    flabels = flabels.copy()
+    kinds = list(kinds)
+    odd = info.face_odd_color & (flabels == 0)
+    if not odd.any():
+        return flabels, kinds
+    col = info.vertex_rgb_smooth[info.faces].mean(1) / info.color_spread
+    adj = np.asarray(info.mesh.face_adjacency)
+    if len(adj):
+        adj = adj[odd[adj[:, 0]] & odd[adj[:, 1]]]
+        adj = adj[np.abs(col[adj[:, 0]] - col[adj[:, 1]]).max(1) <= cfg.color_threshold]
+    nf = len(flabels)
+    g = (
+        sparse.coo_matrix((np.ones(len(adj)), (adj[:, 0], adj[:, 1])), shape=(nf, nf))
+        if len(adj)
+        else sparse.coo_matrix((nf, nf))
+    )
+    _, comp = sparse.csgraph.connected_components(g, directed=False)
+    comp = np.where(odd, comp, -1)
+    ids, counts = np.unique(comp[comp >= 0], return_counts=True)
+    for i in ids[counts >= cfg.min_candidate_faces]:
+        kinds.append("color")
+        flabels[comp == i] = len(kinds)
+    return flabels, kinds
+
+
+def _chroma(rgb: np.ndarray) -> float:
+    """Chroma (0-255) of the mean colour of ``rgb`` (N, 3): max minus min channel."""
+    m = np.asarray(rgb, float).reshape(-1, 3).mean(0) if len(rgb) else np.zeros(3)
+    return float(m.max() - m.min())
+
+
 def candidates_from_labels(
     flabels: np.ndarray, info: MeshInfo, kinds: list[str], renders: list[Render], cfg: SegmentConfig
 ) -> list[Candidate]:
@@ -387,7 +438,13 @@ def candidates_from_labels(
         w = areas[faces][:, None]
         centroid = (mesh.triangles_center[faces] * w).sum(0) / max(w.sum(), 1e-12)
         out.append(Candidate(-1, kind, faces, verts, centroid, np.stack([pts.min(0), pts.max(0)]), area))
-    colour = sorted([c for c in out if c.kind == "color"], key=lambda c: -c.area)[: cfg.max_color_candidates]
+    # Chromatic regions first (a tea spill), then grey ones (the chessboard's black and white
+    # squares, highlights, shadows), largest first within each: the board's squares alone make
+    # more than max_color_candidates regions.
+    colour = sorted(
+        [c for c in out if c.kind == "color"],
+        key=lambda c: (_chroma(info.vertex_rgb[c.vertices]) < cfg.color_min_chroma, -c.area),
+    )[: cfg.max_color_candidates]
     geo = sorted([c for c in out if c.kind != "color"], key=lambda c: -c.area)
     out = geo + colour
     lookup = np.zeros(len(flabels) + 1, np.int64)
@@ -401,3 +458,66 @@ def candidates_from_labels(
         for i, c in enumerate(out):
             c.best_view = int(counts[:, i + 1].argmax())
     return out
+
+
+def split_candidate(
+    cand: Candidate, seeds: list[np.ndarray], mesh: trimesh.Trimesh, cfg: SegmentConfig
+) -> list[Candidate] | None:
+    """Split one candidate between the objects clicked on it (touching objects: a charger in its
+    power strip, a cup against a pot): each vertex goes to the click it is nearest to along the
+    candidate's surface, where crossing a crease (a concave or convex edge between two surfaces)
+    costs ``split_crease_weight`` times more than a flat step and climbing costs
+    ``split_height_weight`` per metre of height (table frame: z up). One part per seed, in seed order;
+    None when two seeds start at the same vertex or a part gets no faces."""
+    verts = cand.vertices
+    tri = np.asarray(mesh.faces)
+    if len(seeds) < 2 or len(verts) < 2:
+        return None
+    pts = mesh.vertices[verts]
+    start = [int(np.linalg.norm(pts - np.asarray(s, float), axis=1).argmin()) for s in seeds]
+    if len(set(start)) < len(start):
+        return None
+    remap = -np.ones(len(mesh.vertices), np.int64)
+    remap[verts] = np.arange(len(verts))
+    e = np.asarray(mesh.edges_unique)
+    e = e[(remap[e[:, 0]] >= 0) & (remap[e[:, 1]] >= 0)]
+    n = np.asarray(mesh.vertex_normals)
+    crease = 1.0 - np.clip((n[e[:, 0]] * n[e[:, 1]]).sum(1), -1.0, 1.0)
+    w = np.linalg.norm(mesh.vertices[e[:, 0]] - mesh.vertices[e[:, 1]], axis=1)
+    dz = np.abs(mesh.vertices[e[:, 0], 2] - mesh.vertices[e[:, 1], 2])
+    w = w * (1.0 + cfg.split_crease_weight * crease) + cfg.split_height_weight * dz + 1e-9
+    a, b = remap[e[:, 0]], remap[e[:, 1]]
+    g = sparse.coo_matrix((np.r_[w, w], (np.r_[a, b], np.r_[b, a])), shape=(len(verts), len(verts))).tocsr()
+    dist, _, src = sparse.csgraph.dijkstra(g, indices=start, min_only=True, return_predecessors=True)
+    seed_of = -np.ones(len(verts), np.int64)
+    seed_of[start] = np.arange(len(start))
+    owner = -np.ones(len(verts), np.int64)
+    reached = np.isfinite(dist)
+    owner[reached] = seed_of[src[reached]]
+    vowner = -np.ones(len(mesh.vertices), np.int64)
+    vowner[verts] = owner
+    fo = vowner[tri[cand.faces]]
+    fl = np.where(fo[:, 0] == fo[:, 1], fo[:, 0], np.where(fo[:, 1] == fo[:, 2], fo[:, 1], fo[:, 0]))
+    areas = np.asarray(mesh.area_faces)
+    parts = []
+    for k in range(len(seeds)):
+        faces = cand.faces[fl == k]
+        if not len(faces):
+            return None
+        pv = np.unique(tri[faces])
+        fw = areas[faces][:, None]
+        centroid = (mesh.triangles_center[faces] * fw).sum(0) / max(fw.sum(), 1e-12)
+        p = mesh.vertices[pv]
+        parts.append(
+            Candidate(
+                -1,
+                cand.kind,
+                faces,
+                pv,
+                centroid,
+                np.stack([p.min(0), p.max(0)]),
+                float(fw.sum()),
+                cand.best_view,
+            )
+        )
+    return parts

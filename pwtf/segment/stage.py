@@ -28,7 +28,7 @@ from pwtf.io import StageError, atomic_path, write_json
 from pwtf.segment import naming, proposals
 from pwtf.segment.config import SegmentConfig
 from pwtf.segment.plane import Plane, fit_plane
-from pwtf.segment.proposals import Candidate, MeshInfo
+from pwtf.segment.proposals import Candidate, MeshInfo, split_candidate
 from pwtf.segment.render import MeshRenderer, Render, orbit_views
 
 STAGE = "segment"
@@ -187,8 +187,10 @@ def front_image(renderer: MeshRenderer, renders: list[Render], cameras, cfg: Seg
 
 
 def default_proposers(cfg: SegmentConfig) -> list[proposals.MaskProposer]:
-    """Geometry above the table, plus flat colour regions when ``cfg.color_regions``."""
-    return [proposals.geometry_masks] + ([proposals.color_masks] if cfg.color_regions else [])
+    """Geometry above the table. Flat colour regions (``cfg.color_regions``) come from the mesh's
+    vertex colours (:func:`proposals.color_regions`), not from per-view masks:
+    :func:`proposals.color_masks` remains a proposer one can pass."""
+    return [proposals.geometry_masks]
 
 
 def find_candidates(
@@ -223,6 +225,8 @@ def find_candidates(
     vlabels = proposals.vote(renders, tracks, info, cfg)
     vlabels = proposals.grow_labels(vlabels, info, cfg)
     flabels = proposals.clean_labels(proposals.face_labels(vlabels, info), info, kinds, cfg)
+    if cfg.color_regions:
+        flabels, kinds = proposals.color_regions(flabels, kinds, info, cfg)
     candidates = proposals.candidates_from_labels(flabels, info, kinds, renders, cfg)
     t["proposals_s"] = time.perf_counter() - t0
     return plane, candidates, renders, renderer, t
@@ -263,6 +267,8 @@ def segment(
     for name, px in cfg.pixels.items():
         points[name] = naming.keyframe_point(px, cameras, renderer, name, path)
     names = [(n, "movable") for n in movable] + [(n, "target") for n in targets]
+    if cfg.split_touching:
+        candidates = split_shared(candidates, [n for n, _ in names], points, mesh, cfg)
     how = naming.assign_names(names, candidates, renders, mesh.vertices, critic, cfg, points, path)
     t["naming_s"] = time.perf_counter() - t0
     objects = [candidates[how[n]["candidate"]] for n, _ in names]
@@ -273,6 +279,37 @@ def segment(
     for k, c in enumerate(objects):
         out_v[c.vertices] = k + 1
     return Segmentation(mesh, plane, candidates, objects, out_f, out_v, renders, how, t)
+
+
+def split_shared(
+    candidates: list[Candidate], names: list[str], points: dict, mesh: trimesh.Trimesh, cfg: SegmentConfig
+) -> list[Candidate]:
+    """Candidates with each one that is nearest the clicks of two or more ``names`` (within
+    ``point_max_distance``) split between them (:func:`proposals.split_candidate`); the parts
+    replace it, renumbered. One that cannot be split stays (naming then says both matched it)."""
+    claims: dict[int, list[str]] = {}
+    for name in names:
+        if name in points:
+            idx, dist = naming.nearest_candidate(points[name], candidates, mesh.vertices)
+            if idx >= 0 and dist <= cfg.point_max_distance:
+                claims.setdefault(idx, []).append(name)
+    shared = {i: ns for i, ns in claims.items() if len(ns) > 1}
+    if not shared:
+        return candidates
+    out = []
+    for c in candidates:
+        parts = (
+            split_candidate(c, [points[n] for n in shared[c.index]], mesh, cfg) if c.index in shared else None
+        )
+        if parts:
+            warnings.warn(
+                f"segment: candidate {c.index} split between {', '.join(shared[c.index])} (touching objects)",
+                stacklevel=2,
+            )
+        out.extend(parts or [c])
+    for i, c in enumerate(out):
+        c.index = i
+    return out
 
 
 def picture(seg: Segmentation, count: int = 3) -> np.ndarray:

@@ -1,5 +1,6 @@
 """Segmentation units on small synthetic meshes (fast) and on the cucumber_basket TSDF mesh."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -120,20 +121,20 @@ def test_cucumber_and_basket_segmented(cucumber_seg, cucumber_scene):
 
 def test_critic_names_the_crops(cucumber_seg):
     seg, cfg, _ = cucumber_seg
-    for c in seg.candidates:
-        c.name, c.role = "", ""
+    # copies: the fixture's candidates (and its objects) stay as the stage named them
+    candidates = [dataclasses.replace(c, name="", role="") for c in seg.candidates]
     critic = StubCritic()
     how = naming.assign_names(
         [("cucumber", "movable"), ("basket", "target")],
-        seg.candidates,
+        candidates,
         seg.renders,
         seg.mesh.vertices,
         critic,
         SegmentConfig(),
         {},
     )
-    assert len(critic.crops) == len(seg.candidates) and critic.crops[0].shape == (160, 160, 3)
-    assert seg.candidates[how["cucumber"]["candidate"]].centroid[2] < 0.03  # the low, green one
+    assert len(critic.crops) == len(candidates) and critic.crops[0].shape == (160, 160, 3)
+    assert candidates[how["cucumber"]["candidate"]].centroid[2] < 0.03  # the low, green one
     assert how["cucumber"]["how"] == "critic" and how["basket"]["candidate"] != how["cucumber"]["candidate"]
 
 

@@ -1,0 +1,99 @@
+"""Touching objects that geometry proposes as one candidate are split between their clicks, and a
+coloured spill is proposed although the chessboard's grey squares make more colour regions."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from pwtf.io import StageError
+from pwtf.segment import SegmentConfig, segment
+
+FAST = dict(views=24, width=160, height=120)
+STRIP = (0.08, 0.15, -0.04, 0.04, 0.02)  # x0, x1, y0, y1, height: a low block (a power strip)
+PLUG = (0.15, 0.19, -0.02, 0.02, 0.05)  # a taller block pushed against its side (a charger)
+
+
+def _heightfield(blocks, step=0.0025, size=(0.3, 0.2)) -> trimesh.Trimesh:
+    """One connected grid mesh (as TSDF fusion makes it): the table at z = 0 with the blocks raised
+    out of it, so touching blocks share edges."""
+    xs = np.arange(0.0, size[0] + 1e-9, step)
+    ys = np.arange(-size[1] / 2, size[1] / 2 + 1e-9, step)
+    gx, gy = np.meshgrid(xs, ys)
+    z = np.zeros_like(gx)
+    for x0, x1, y0, y1, h in blocks:
+        z[(gx >= x0) & (gx <= x1) & (gy >= y0) & (gy <= y1)] = h
+    ny, nx = gx.shape
+    verts = np.stack([gx.ravel(), gy.ravel(), z.ravel()], 1)
+    i, j = np.meshgrid(np.arange(ny - 1), np.arange(nx - 1), indexing="ij")
+    a = (i * nx + j).ravel()
+    faces = np.concatenate([np.stack([a, a + 1, a + nx + 1], 1), np.stack([a, a + nx + 1, a + nx], 1)])
+    rgb = np.clip(np.random.default_rng(0).normal(150, 5, (len(verts), 3)), 0, 255)
+    return trimesh.Trimesh(
+        verts, faces, vertex_colors=np.c_[rgb, np.full(len(verts), 255)].astype(np.uint8), process=False
+    )
+
+
+def _inside(v, block, margin=0.004):
+    x0, x1, y0, y1, _ = block
+    return (
+        (v[:, 0] > x0 - margin) & (v[:, 0] < x1 + margin) & (v[:, 1] > y0 - margin) & (v[:, 1] < y1 + margin)
+    )
+
+
+def test_a_charger_against_its_power_strip_is_split_between_the_two_clicks():
+    mesh = _heightfield([STRIP, PLUG])
+    points = {"charger": [0.17, 0.0, 0.05], "power_strip": [0.11, 0.0, 0.02]}
+    kw = dict(movable=["charger"], targets=["power_strip"], points=points, **FAST)
+    with pytest.warns(UserWarning, match="split"):
+        seg = segment(mesh, "unplug the charger", None, SegmentConfig(**kw))
+    charger, strip = (seg.object_mesh(k).vertices for k in range(2))
+    assert _inside(charger, PLUG).mean() > 0.9 and charger[:, 2].max() > 0.045
+    assert _inside(strip, STRIP, 0.008).mean() > 0.95  # the strip and the table skirt at its foot
+    assert not (_inside(strip, PLUG, -0.003) & (strip[:, 2] > 0.03)).any()  # none of the plug's top
+    plug_top = (_inside(mesh.vertices, PLUG, -0.003) & (mesh.vertices[:, 2] > 0.04)).sum()
+    assert (charger[:, 2] > 0.04).sum() > 0.5 * plug_top
+    # without the split both names land on the one candidate
+    with pytest.raises(StageError, match="same candidate"):
+        segment(mesh, "unplug the charger", None, SegmentConfig(split_touching=False, **kw))
+
+
+def test_a_brown_spill_is_proposed_beside_many_grey_board_squares():
+    """Six black and white squares (a chessboard corner) are larger colour regions than the brown
+    spill (25 vs 20 cm^2); with four colour candidates kept, grey regions used to crowd the spill
+    out (the spill and squares also fell into one colour track before, of which only the largest
+    connected part was kept)."""
+    mesh = _heightfield([(0.2, 0.24, 0.02, 0.06, 0.03)])
+    v = mesh.vertices
+    rgb = np.asarray(mesh.visual.vertex_colors).copy()
+    for k in range(6):  # 5 cm squares, alternately black and white, with table between them
+        x0, y0 = 0.01 + 0.055 * (k % 3), -0.095 + 0.055 * (k // 3)
+        sq = (v[:, 0] > x0) & (v[:, 0] < x0 + 0.05) & (v[:, 1] > y0) & (v[:, 1] < y0 + 0.05)
+        rgb[sq, :3] = 20 if k % 2 else 235
+    spill = np.linalg.norm(v[:, :2] - [0.26, -0.05], axis=1) < 0.025  # 20 cm^2
+    rgb[spill, :3] = [140, 70, 20]
+    mesh.visual.vertex_colors = rgb
+    kw = dict(
+        movable=["box"], targets=["spill"], points={"box": [0.22, 0.04, 0.03], "spill": [0.26, -0.05, 0.0]}
+    )
+    seg = segment(mesh, "wipe the spill", None, SegmentConfig(**kw, **FAST))
+    assert seg.objects[1].kind == "color"
+    got = seg.object_mesh(1).vertices
+    assert np.linalg.norm(got[:, :2] - [0.26, -0.05], axis=1).max() < 0.032
+    with pytest.raises(StageError, match="spill"):  # grey regions first, by area: no spill
+        segment(mesh, "wipe the spill", None, SegmentConfig(color_min_chroma=0.0, **kw, **FAST))
+
+
+def test_a_thin_drum_stick_survives_mask_erosion():
+    """A 14 mm stick lying on the table is ~3 px wide in these orbit views: eroded by 2 px its masks
+    vanish from every view and it was never proposed (lowest_tune / play_drum); thin masks now
+    vote uneroded."""
+    stick = (0.05, 0.25, -0.007, 0.007, 0.014)
+    mesh = _heightfield([stick])
+    cfg = SegmentConfig(movable=["drum_stick"], points={"drum_stick": [0.15, 0.0, 0.014]}, **FAST)
+    seg = segment(mesh, "hit the drum", None, cfg)
+    v = seg.object_mesh(0).vertices
+    assert _inside(v, stick).mean() > 0.95
+    assert np.ptp(v[:, 0]) > 0.15  # the whole stick, not a piece of it
+    # min_mask_px = 0: every eroded mask counts, so erosion removes the stick as before
+    with pytest.raises(StageError, match="drum_stick"):
+        segment(mesh, "hit the drum", None, SegmentConfig(**{**cfg.__dict__, "min_mask_px": 0}))
