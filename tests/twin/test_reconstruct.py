@@ -284,3 +284,28 @@ def test_twin_metrics_report_mass_against_the_truth(built):
     assert m["mass_kg"] == pytest.approx(twin.objects[0].mass)
     assert m["true_mass_kg"] > 0 and m["mass_ratio"] == pytest.approx(m["mass_kg"] / m["true_mass_kg"])
     assert 0.4 < m["mass_ratio"] < 2.5, m  # 900 kg/m^3 x the reconstructed volume, no material given
+
+
+def test_a_scripted_grasp_lifts_the_reconstructed_cucumber(built):
+    """Closing across the cucumber's long axis at its mid-height and lifting 3 cm carries it up
+    in the reconstructed twin (its closed-bottom convex hull); a grasp whose fingertips only
+    reach the top of it (grasp point at the top surface) does not hold."""
+    from pwtf.twin.grasp import grasp_trial
+
+    tw = load(built["twin_json"])
+    try:
+        mid = grasp_trial(tw, "cucumber", carry=False)
+        print(f"\nmid-height grasp: {mid}")
+        assert mid.held_after_lift and mid.rise_mm > 20.0, mid
+        top = float(p_aabb(tw, "cucumber")[1][2])
+        high = grasp_trial(tw, "cucumber", carry=False, grasp_z=top + 0.004)
+        print(f"grasp point 4 mm over the top: {high}")
+        assert not high.held_after_lift and high.rise_mm < 10.0, high
+    finally:
+        tw.close()
+
+
+def p_aabb(tw, name):
+    import pybullet as p
+
+    return p.getAABB(tw.bodies[name], physicsClientId=tw.client)
