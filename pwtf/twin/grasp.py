@@ -100,6 +100,8 @@ def grasp_trial(
     cfg = cfg or ActionConfig()
     cid = tw.client
     p.restoreState(stateId=tw.state_id, physicsClientId=cid)
+    # restoreState keeps the motor targets of the previous trial (closed fingers): open them.
+    tw.robot.open_gripper(steps=0)
     body = tw.bodies[name]
     centre, ang, zmid = object_frame(cid, body)
     across = np.array([-math.sin(ang), math.cos(ang)])
