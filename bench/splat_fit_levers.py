@@ -44,6 +44,46 @@ def load_inputs(poses_dir: Path, cfg: st.SplatStageConfig):
     return (imgs, K, c2ws), held, (xyz, rgb), bg
 
 
+def step_cost(ply: Path, imgs, K, c2ws, cfg, n: int = 8) -> dict:
+    """CPU ms per training step (L1 + SSIM + the 2DGS regularisers, backward, Adam) starting from a
+    fitted model, torch vs numba alternating in this process: the cost at the end of a fit."""
+    import torch
+
+    from pwtf.splat.ply import read_ply
+    from pwtf.splat.render import render
+    from pwtf.splat.train import _prep_views, depth_normals, ssim
+
+    torch.set_num_threads(max(1, int(cfg.num_threads)))
+    im, Ks, cams = _prep_views(imgs, K, c2ws, "cpu")
+    H, W = im.shape[1:3]
+    g0 = read_ply(ply)
+    views = list(range(0, len(im), 3))
+
+    def run(backend: str, k: int) -> float:
+        g = g0.clone().requires_grad_()
+        opt = torch.optim.Adam(list(g.params().values()), lr=1e-4)
+        c0 = time.process_time()
+        for v in views[:k]:
+            out = render(g, Ks[v], cams[v], W, H, backend=backend)
+            pred = out.rgb.clamp(0, 1)
+            loss = (1 - cfg.ssim_lambda) * (pred - im[v]).abs().mean() + cfg.ssim_lambda * (
+                1 - ssim(pred, im[v])
+            )
+            n_surf = depth_normals(out.depth, Ks[v], cams[v]) * out.alpha.detach()[..., None]
+            loss = loss + cfg.normal_lambda * (1 - (out.normals * n_surf).sum(-1))[1:-1, 1:-1].mean()
+            loss = loss + cfg.dist_lambda * out.distortion.mean()
+            loss.backward()
+            opt.step()
+            opt.zero_grad()
+        return (time.process_time() - c0) / k * 1000
+
+    run("numba", 2), run("torch", 2)  # warm-up (numba loads its cache)
+    res = {"surfels": len(g0), "size": [W, H], "torch_ms": [], "numba_ms": []}
+    for b in ("numba", "torch", "numba", "torch"):
+        res[f"{b}_ms"].append(round(run(b, n), 1))
+    return res
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--poses", type=Path, required=True, help="data/poses/<scene>")
@@ -59,6 +99,8 @@ def main(argv=None) -> dict:
         "--cprofile", type=int, default=0, help="profile this many steps and print the top functions"
     )
     ap.add_argument("--planning", action="store_true", help="also score the four planning views")
+    ap.add_argument("--step-cost", type=Path, default=None, metavar="PLY",
+                    help="instead of a fit: CPU ms/step of both backends starting from this fitted model")  # fmt: skip
     ap.add_argument("--json", type=Path, default=None, help="also write the result here")
     ap.add_argument("--label", default="")
     a = ap.parse_args(argv)
@@ -66,6 +108,10 @@ def main(argv=None) -> dict:
     cfg = as_dataclass(st.SplatStageConfig, compose(a.scene, a.profile, a.set).splat)
     (imgs, K, c2ws), (h_imgs, h_K, h_c2w), (xyz, rgb), bg = load_inputs(a.poses, cfg)
     tcfg = dataclasses.replace(cfg.train, checkpoint_dir=None, background=bg, progress=False)
+    if a.step_cost is not None:
+        res = step_cost(a.step_cost, imgs, K, c2ws, tcfg)
+        print(json.dumps(res))
+        return res
     if a.cprofile:
         tcfg = dataclasses.replace(tcfg, iterations=a.cprofile)
         prof = cProfile.Profile(time.process_time)
