@@ -41,14 +41,16 @@ def main(argv=None) -> int:
         out[path] = dict(
             trials=len(trials),
             held_after_lift=held,
-            held_after_carry=carried,
+            held_after_carry=None if a.no_carry else carried,
             rise_mm=[t.rise_mm for t in trials],
             carry_rise_mm=[t.carry_rise_mm for t in trials],
             cpu_s=round(time.process_time() - t0, 1),
             per_trial=[t.to_dict() for t in trials],
         )
         print(
-            f"{path}: held after lift {held}/{len(trials)}, after carry {carried}/{len(trials)}; "
+            f"{path}: held after lift {held}/{len(trials)}"
+            + ("" if a.no_carry else f", after carry {carried}/{len(trials)}")
+            + "; "
             f"rise mm {out[path]['rise_mm']}",
             flush=True,
         )

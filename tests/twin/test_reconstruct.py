@@ -301,6 +301,10 @@ def test_a_scripted_grasp_lifts_the_reconstructed_cucumber(built):
         high = grasp_trial(tw, "cucumber", carry=False, grasp_z=top + 0.004)
         print(f"grasp point 4 mm over the top: {high}")
         assert not high.held_after_lift and high.rise_mm < 10.0, high
+        # Trials are independent: the same grasp after another one gives the same lift (pybullet's
+        # restoreState keeps motor targets; the closed fingers of the last trial must not carry over).
+        again = grasp_trial(tw, "cucumber", carry=False)
+        assert again.held_after_lift and abs(again.rise_mm - mid.rise_mm) < 1.0, (again, mid)
     finally:
         tw.close()
 
