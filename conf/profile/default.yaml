@@ -12,8 +12,9 @@ splat:
   # depth error 2.5 mm; with it (learned SH-2 background, per-frame exposure, clamped render)
   # 21.0 raw / 27.6 dB matched (SSIM 0.927), planning views 23.7 dB, depth error 2.4 mm. The scan's
   # auto-exposure (gains 0.8-1.2) is unpredictable for an unseen frame: `psnr` is exposure-matched
-  # (per-channel least-squares gain per frame), `psnr_raw` is not. (The 3000-step / 320 px fit
-  # would take ~35 min on 2 cores.)
+  # (per-channel least-squares gain per frame), `psnr_raw` is not. With the numba training backend
+  # (the default on CPU) this fit takes 285 s of CPU on one thread (torch: ~950 ms/step at the end,
+  # numba ~310; bench/results/splat_default_fit.md): 27.5 dB matched, SSIM 0.927, depth 2.6 mm.
   train_width: 240
   eval_width: 344
   train:
