@@ -19,9 +19,11 @@ def body(cfg, paths):
     gt = paths.scan / manifest.ground_truth if manifest.ground_truth else None
     m = main(paths.stage("poses"), paths.stage("splat"), as_dataclass(SplatStageConfig, cfg.splat), gt)
     depth = f", depth error {m['depth_error_mm_median']:.1f} mm" if "depth_error_mm_median" in m else ""
-    return (f"{m['num_gaussians']} surfels in {m['fit_time_s']:.0f} s ({m['fit_cpu_s']:.0f} s CPU), "
-            f"held-out PSNR {m['psnr']:.2f} dB"
-            f"{depth}")
+    return (
+        f"{m['num_gaussians']} surfels in {m['fit_time_s']:.0f} s ({m['fit_cpu_s']:.0f} s CPU), "
+        f"held-out PSNR {m['psnr']:.2f} dB"
+        f"{depth}"
+    )
 
 
 if __name__ == "__main__":
