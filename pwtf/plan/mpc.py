@@ -156,7 +156,8 @@ def rename_state(state: SceneState, names: Mapping[str, str]) -> SceneState:
         objects={n(k): v for k, v in state.objects.items()},
         joints={j(k): v for k, v in state.joints.items()},
         contacts=[
-            Contact(*sorted((n(c.a), n(c.b))), c.force, c.penetration, c.fingers) for c in state.contacts
+            Contact(*sorted((n(c.a), n(c.b))), c.force, c.penetration, c.fingers, c.pinched)
+            for c in state.contacts
         ],
         robot=state.robot,
     )

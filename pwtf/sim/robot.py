@@ -37,6 +37,25 @@ def down_quat(yaw: float) -> list[float]:
     return list(p.getQuaternionFromEuler([math.pi, 0.0, yaw]))
 
 
+PINCH_COS = -0.3
+"""Both fingers' contact normals on a body must point this much against each other (cosine of the
+angle between them): an object between the pads gives about -1, both fingertips on one flank of it
+about +0.9 (measured on the reconstructed cucumber, where the planner closed that way and the lift
+lost it)."""
+
+
+def pinched(normals: dict[int, np.ndarray]) -> bool:
+    """Whether finger link -> contact normal (from the body towards the finger) describes the body
+    held between both fingers: both links touch it, from opposite sides."""
+    if len(normals) < 2:
+        return False
+    a, b = (np.asarray(normals[f], float) for f in FINGERS)
+    na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+    if na < 1e-12 or nb < 1e-12:
+        return False
+    return float(np.dot(a, b)) / (na * nb) <= PINCH_COS
+
+
 def _disconnect(cid: int) -> None:
     if p.isConnected(cid):
         p.disconnect(cid)
@@ -237,16 +256,23 @@ class Franka:
 
     def finger_contacts(self) -> dict[int, set[int]]:
         """Body id -> the finger links touching it."""
-        out: dict[int, set[int]] = {}
+        return {b: set(normals) for b, normals in self.finger_normals().items()}
+
+    def finger_normals(self) -> dict[int, dict[int, np.ndarray]]:
+        """Body id -> {finger link: force-weighted contact normal, from the body towards the finger}."""
+        out: dict[int, dict[int, np.ndarray]] = {}
         for f in FINGERS:
             for c in p.getContactPoints(bodyA=self.body, linkIndexA=f, physicsClientId=self.client):
                 if c[2] != self.body:
-                    out.setdefault(c[2], set()).add(f)
+                    # contactNormalOnB points from B (the body) towards A (this finger).
+                    acc = out.setdefault(c[2], {}).setdefault(f, np.zeros(3))
+                    acc += max(float(c[9]), 1e-6) * np.asarray(c[7])
         return out
 
     def grasped(self) -> int | None:
-        """The body held between both fingers, or None."""
-        both = [b for b, fs in self.finger_contacts().items() if len(fs) == 2]
+        """The body pinched between both fingers (:func:`pinched`), or None. Both fingertips
+        resting on one flank of an object touch it with both links but hold nothing."""
+        both = [b for b, ns in self.finger_normals().items() if pinched(ns)]
         return both[0] if both else None
 
     def execute(self, waypoints: list[Waypoint]) -> list[float]:

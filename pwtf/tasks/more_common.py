@@ -166,17 +166,18 @@ def approach(state: SceneState, grasp_point, axis_yaw: float | None = None, clea
 
 
 def holding(state: SceneState, name: str, grasp_point) -> bool:
-    """Both finger links touch ``name`` with the fingers partly closed around ``grasp_point``.
-    Contact alone is not enough: a hand or a single fingertip resting on the object while the
-    fingers close on air would count as a grasp and move the task to its next stage early. A
-    state without a robot reading (a hand-made test state) counts the contact alone."""
+    """``name`` is pinched between both fingers (from opposite sides, :attr:`Contact.pinched`)
+    with the fingers partly closed around ``grasp_point``. Contact alone is not enough: a hand, a
+    single fingertip, or both fingertips on one flank of the object would count as a grasp and
+    move the task to its next stage early. A state without a robot reading (a hand-made test
+    state) counts the contact alone."""
     r = state.robot
     if not state.touching(name, "robot"):
         return False
     if r is None:
         return True
     x, y = sorted((name, "robot"))
-    if not any(c.a == x and c.b == y and c.fingers >= 2 for c in state.contacts):
+    if not any(c.a == x and c.b == y and c.pinched for c in state.contacts):
         return False
     near = float(np.linalg.norm(np.asarray(r.ee_position) - np.asarray(grasp_point))) < HOLD_RADIUS
     return bool(near and 0.002 < r.gripper_width < OPEN_WIDTH + 0.006)

@@ -11,7 +11,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import pybullet as p
 
-from pwtf.sim.robot import FINGERS
+from pwtf.sim.robot import FINGERS, pinched
 
 
 @dataclass
@@ -32,8 +32,12 @@ class Contact:
     penetration: float
     """Deepest penetration among the pair's points, metres (0 when only touching)."""
     fingers: int = 0
-    """For a pair with the robot: how many of its two finger links touch the other body (2 = the
-    body is pinched between them; a push with the hand or one fingertip gives 0 or 1)."""
+    """For a pair with the robot: how many of its two finger links touch the other body (a push
+    with the hand or one fingertip gives 0 or 1)."""
+    pinched: bool = False
+    """For a pair with the robot: both finger links press on the body from opposite sides
+    (:func:`pwtf.sim.robot.pinched`), i.e. it is between the pads. Both fingertips on one flank
+    touch it with two links but are not a grasp."""
 
 
 @dataclass
@@ -83,7 +87,7 @@ def capture(lw) -> SceneState:
     names = lw.names()
     robot_body = lw.robot.body if lw.robot is not None else None
     pairs: dict[tuple[str, str], Contact] = {}
-    finger_links: dict[tuple[str, str], set[int]] = {}
+    finger_normals: dict[tuple[str, str], dict[int, np.ndarray]] = {}
     for c in p.getContactPoints(physicsClientId=cid):
         na, nb = names.get(c[1]), names.get(c[2])
         if na is None or nb is None or na == nb:
@@ -94,8 +98,12 @@ def capture(lw) -> SceneState:
         ct.penetration = max(ct.penetration, float(-c[8]))
         robot_link = c[3] if c[1] == robot_body else c[4] if c[2] == robot_body else None
         if robot_link in FINGERS:
-            finger_links.setdefault((a, b), set()).add(robot_link)
-    for key, links in finger_links.items():
-        pairs[key].fingers = len(links)
+            # contactNormalOnB points from B towards A: make it point from the body to the finger.
+            n = np.asarray(c[7]) if c[1] == robot_body else -np.asarray(c[7])
+            acc = finger_normals.setdefault((a, b), {}).setdefault(robot_link, np.zeros(3))
+            acc += max(float(c[9]), 1e-6) * n
+    for key, normals in finger_normals.items():
+        pairs[key].fingers = len(normals)
+        pairs[key].pinched = pinched(normals)
     robot = lw.robot.state() if lw.robot is not None else None
     return SceneState(objects=objects, joints=joints, contacts=list(pairs.values()), robot=robot)

@@ -123,7 +123,7 @@ def _hand_state(shoes, held=None, hand_yaw=0.0, q7=0.0, ee=None):
     if held is not None:
         x, y, z, _ = shoes[held]
         ee = [x, y, z + 0.027]
-        contacts.append(Contact(*sorted((held, "robot")), 20.0, 0.0, fingers=2))
+        contacts.append(Contact(*sorted((held, "robot")), 20.0, 0.0, fingers=2, pinched=True))
     robot = RobotState(
         list(ee if ee is not None else [0.6, -0.2, 0.45]),
         list(down_quat(hand_yaw)),
