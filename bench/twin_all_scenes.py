@@ -16,7 +16,8 @@ An output counts as current when it exists and ``dvc status`` does not call its 
 (a failed ``segment`` leaves an older ``twin`` on disk whose dependencies are gone); with
 ``--no-dvc-status`` every existing output counts. ``commit`` is the ``commit=`` of the runner's
 latest ``END <scene> ... stages=<a+b+...> ... commit=<hash>`` line whose stages include
-``segment`` (``--times``; ``?`` for a line without it): the code the twin was built (or failed) at; a
+``segment``, ``(out of date)`` where the mesh is current but ``dvc status`` calls segment, twin or
+twin_metrics changed (their code moved after that commit) (``--times``; ``?`` for a line without it): the code the twin was built (or failed) at; a
 scene without such a line or message is reported as not run.
 
 The summary per task counts scenes, twins built, failures per stage, and the movable objects that
@@ -107,10 +108,12 @@ def scene_rows(ws: Path, scene: str, changed: set[str] | None, commits: dict, lo
     """The scene's state (first missing stage, message, commit) and one dict per named object."""
     d = ws / "data"
 
-    def current(stage: str) -> bool:
+    def exists(stage: str) -> bool:
         out = d / stage / scene
-        ok = out.is_dir() and any(out.iterdir())
-        return ok and (changed is None or f"{stage}@{scene}" not in changed)
+        return out.is_dir() and any(out.iterdir())
+
+    def current(stage: str) -> bool:
+        return exists(stage) and (changed is None or f"{stage}@{scene}" not in changed)
 
     seg_cfg = _yaml(d / "config" / scene / "segment.yaml").get("segment", {})
     movable = list(seg_cfg.get("movable") or [])
@@ -119,6 +122,10 @@ def scene_rows(ws: Path, scene: str, changed: set[str] | None, commits: dict, lo
     r["commit"], r["rc"] = commits.get(scene, ("?", None))
     r["gt"] = current("twin_gt")
     r["missing"] = next((st for st in CHAIN if not current(st)), None)
+    r["stale"] = r["missing"] is not None and exists(r["missing"])  # on disk, but dvc calls it changed
+    if r["stale"] and r["missing"] != "mesh" and all(exists(st) for st in CHAIN):
+        # built from the current mesh at an older commit (code moved since): shown, marked
+        r["commit"], r["missing"], r["stale"] = f"{r['commit']} (out of date)", None, False
     r["message"] = stage_message(log_dir, scene, r["missing"]) if r["missing"] else None
     tm = _json(d / "twin_metrics" / scene / "metrics.json") if r["missing"] is None else None
     tw = _json(d / "twin" / scene / "metrics.json") if r["missing"] is None else None
@@ -158,6 +165,8 @@ def scene_table(rows: list[dict]) -> str:
         if r["missing"] is not None:
             ran = r["rc"] is not None or r["message"]
             why = f"**{r['missing']} failed**" if ran else f"{r['missing']} not run"
+            if r["stale"]:
+                why = f"{r['missing']} out of date (not rerun)"
             if r["message"]:
                 why += f": `{r['message']}`"
             cells = [r["scene"], r["commit"], ", ".join(r["movable"] + r["targets"]), "–", "–"]
@@ -203,6 +212,7 @@ def task_table(rows: list[dict]) -> str:
         for r in g:
             if r["missing"]:
                 k = r["missing"] if (r["rc"] is not None or r["message"]) else "not run"
+                k = f"{r['missing']} out of date" if r["stale"] else k
                 fails[k] = fails.get(k, 0) + 1
         objs = [o for r in g for o in r["objects"] if o["role"] == "movable" and o["found"]]
         cells = [task, str(len(g)), str(sum(r["missing"] is None for r in g))]
@@ -247,7 +257,8 @@ def main(argv=None) -> int:
             if s not in by_scene or (by_scene[s]["missing"] == "mesh" and r["missing"] != "mesh"):
                 by_scene[s] = r
     rows = sorted(by_scene.values(), key=lambda r: (r["task"], r["scene"]))
-    no_mesh = [r["scene"] for r in rows if r["missing"] == "mesh"]
+    no_mesh = [r["scene"] for r in rows if r["missing"] == "mesh" and not r["stale"]]
+    stale_mesh = [r["scene"] for r in rows if r["missing"] == "mesh" and r["stale"]]
     parts = [
         "# The reconstructed twin's objects on every synthetic scene (segment, twin, twin_metrics)",
         "",
@@ -270,6 +281,12 @@ def main(argv=None) -> int:
     ]
     if no_mesh:
         parts += ["", f"No mesh ({len(no_mesh)}): {', '.join(no_mesh)}."]
+    if stale_mesh:
+        parts += [
+            "",
+            f"Mesh out of date (on disk, but `dvc status` calls mesh changed: not rerun at the current "
+            f"code or config; {len(stale_mesh)}): {', '.join(stale_mesh)}.",
+        ]
     if not all(r["dvc_status"] for r in rows):
         parts += ["", "(`dvc status` was not consulted for some workspaces: existing outputs counted.)"]
     text = "\n".join(parts).replace("\n\n\n", "\n\n") + "\n"
