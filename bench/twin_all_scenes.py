@@ -35,7 +35,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import yaml
+
+# The table helpers its sibling script already has (bench/ is on sys.path when run as a script).
+from mesh_all_scenes import _cell, _json, _yaml
 
 TARGETS = {"fscore_5mm": (">=", 0.8), "volume_iou": (">=", 0.7), "centroid_error_mm": ("<=", 5.0)}
 TARGETS["settle_mm"] = ("<=", 2.0)
@@ -48,14 +50,6 @@ COLUMNS = [
     ("settle_mm", "settle mm", "{:.1f}"),
     ("mass_ratio", "mass ratio", "{:.2f}"),
 ]
-
-
-def _yaml(path: Path) -> dict:
-    return yaml.safe_load(path.read_text()) if path.is_file() else {}
-
-
-def _json(path: Path) -> dict | None:
-    return json.loads(path.read_text()) if path.is_file() else None
 
 
 def task_of(scene: str) -> str:
@@ -143,10 +137,6 @@ def scene_rows(ws: Path, scene: str, changed: set[str] | None, commits: dict, lo
                 )
                 r["objects"].append(o)
     return r
-
-
-def _cell(v, fmt) -> str:
-    return "–" if v is None else fmt.format(v)
 
 
 def meets(o: dict) -> dict[str, bool | None]:
