@@ -60,6 +60,16 @@ def _world(client, box_xy, half=(0.015, 0.03, 0.025)):
     return lw
 
 
+def _set_down_half_open(lw, dy: float) -> SceneState:
+    """The fingers half closed (4 cm apart), the hand lowered to fingertip height on the box's top,
+    ``dy`` off its centre along the finger axis; the scene captured there."""
+    quat = down_quat(0.0)
+    lw.robot.move_to([GRASP[0], GRASP[1] + dy, 0.12], quat)
+    lw.robot._fingers(0.02, 40.0)
+    lw.robot.move_to([GRASP[0], GRASP[1] + dy, 0.056], quat)
+    return capture(lw)
+
+
 def test_capture_counts_the_fingers_touching_each_body():
     client = p.connect(p.DIRECT)
     try:
@@ -82,13 +92,9 @@ def test_a_fingertip_resting_on_the_object_is_not_a_grasp():
     client = p.connect(p.DIRECT)
     try:
         lw = _world(client, GRASP[:2])
-        quat = down_quat(0.0)
-        # The fingers half closed (4 cm apart), the hand set down off-centre: one fingertip rests
-        # on the box's top, the other hangs in the air beyond its end.
-        lw.robot.move_to([GRASP[0], GRASP[1] + 0.045, 0.12], quat)
-        lw.robot._fingers(0.02, 40.0)
-        lw.robot.move_to([GRASP[0], GRASP[1] + 0.045, 0.056], quat)
-        state = capture(lw)
+        # The hand set down off-centre: one fingertip rests on the box's top, the other hangs in
+        # the air beyond its end.
+        state = _set_down_half_open(lw, dy=0.045)
         assert 0.03 < state.robot.gripper_width < 0.046
         touching = [c for c in state.contacts if {c.a, c.b} == {"box", "robot"}]
         assert touching, "the test setup should leave the hand touching the box"
@@ -103,11 +109,7 @@ def test_both_fingertips_on_top_of_an_object_are_not_a_grasp():
     client = p.connect(p.DIRECT)
     try:
         lw = _world(client, GRASP[:2], half=(0.03, 0.07, 0.025))  # wider than the open hand
-        quat = down_quat(0.0)
-        lw.robot.move_to([GRASP[0], GRASP[1], 0.12], quat)
-        lw.robot._fingers(0.02, 40.0)
-        lw.robot.move_to([GRASP[0], GRASP[1], 0.056], quat)
-        state = capture(lw)
+        state = _set_down_half_open(lw, dy=0.0)
         c = next(c for c in state.contacts if {c.a, c.b} == {"box", "robot"})
         assert c.fingers == 2, "the test setup should rest both fingertips on the box"
         assert not c.pinched
