@@ -103,6 +103,8 @@ def main(argv=None) -> dict:
                     help="instead of a fit: CPU ms/step of both backends starting from this fitted model")  # fmt: skip
     ap.add_argument("--json", type=Path, default=None, help="also write the result here")
     ap.add_argument("--label", default="")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="also write the fit here: gaussians.ply, appearance.json (for bench/splat_error_map.py)")  # fmt: skip
     a = ap.parse_args(argv)
 
     cfg = as_dataclass(st.SplatStageConfig, compose(a.scene, a.profile, a.set).splat)
@@ -154,6 +156,13 @@ def main(argv=None) -> dict:
             if views:
                 pm = st._planning_metrics(g, app, views)
                 res["psnr_planning_views"] = round(pm["psnr_planning_views"], 3)
+    if a.out is not None:
+        from pwtf.io import write_json
+        from pwtf.splat.ply import write_ply
+
+        a.out.mkdir(parents=True, exist_ok=True)
+        write_ply(a.out / "gaussians.ply", g)
+        write_json(a.out / "appearance.json", app.to_json())
     print(json.dumps(res))
     if a.json:
         a.json.write_text(json.dumps(res, indent=1))
