@@ -349,11 +349,26 @@ def write_index_page(trials: list[Trial], out_dir, plot_png=None) -> Path:
     from pwtf.score.report import write_index
 
     out_dir = Path(out_dir)
+    checkout = _checkout_root(out_dir.resolve())
     for t in trials:
         rep = Path(t.path).parent / "report.html" if t.path else None
-        if rep is not None and rep.is_file():
-            t.report = os.path.relpath(rep.resolve(), out_dir.resolve())
+        if rep is None or not rep.is_file():
+            continue
+        rep = rep.resolve()
+        # An index inside a git checkout (data/results/ is committed) links only to reports in
+        # that checkout: a link into a scratch folder would be dead in every other clone.
+        if checkout is not None and not rep.is_relative_to(checkout):
+            continue
+        t.report = os.path.relpath(rep, out_dir.resolve())
     return write_index(trials, out_dir / "index.html", None, plot_png)
+
+
+def _checkout_root(path: Path) -> Path | None:
+    """The nearest folder at or above ``path`` that holds a ``.git``; None outside a checkout."""
+    for p in (path, *path.parents):
+        if (p / ".git").exists():
+            return p
+    return None
 
 
 def main(argv=None) -> int:

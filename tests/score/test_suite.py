@@ -76,3 +76,23 @@ def test_table_counts_failed_and_missing_trials(tmp_path):
     assert out["md"].read_text().startswith("# Success rates")
     with Image.open(out["png"]) as im:
         assert im.size[0] > 100 and im.size[1] > 100
+
+
+def test_index_links_only_reports_inside_its_checkout(tmp_path):
+    """A committed index (data/results/ in a git checkout) must not link into scratch folders."""
+    scratch = tmp_path / "scratch"
+    inside = tmp_path / "repo" / "data" / "suite"
+    paths = [
+        _trial(scratch, "press_spacebar_s0", "pwtf", True),
+        _trial(inside, "cucumber_basket_s0", "pwtf", True),
+    ]
+    for p in paths:
+        (p.parent / "report.html").write_text("<html></html>")
+    (tmp_path / "repo" / ".git").mkdir()
+    html = write_results(collect(paths), tmp_path / "repo" / "data" / "results")["html"].read_text()
+    assert 'href="../suite/pwtf/cucumber_basket_s0/report.html"' in html
+    assert "scratch" not in html  # the scene is listed, its report outside the checkout is not linked
+    assert "press_spacebar_s0" in html
+    # Outside any checkout, both reports are linked relative to the index.
+    html = write_results(collect(paths), tmp_path / "results")["html"].read_text()
+    assert 'href="../scratch/pwtf/press_spacebar_s0/report.html"' in html
