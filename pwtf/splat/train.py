@@ -134,6 +134,12 @@ class SplatTrainConfig:
     """Pixels trimmed off each view's hull mask (its edge is the least certain)."""
     hull_alpha_from_iter: int = 100
     """First step of the opacity prior."""
+    coarse_until_iter: int = 0
+    """Coarse-to-fine: steps before this one train on the images shrunk by ``coarse_factor`` (area
+    average, intrinsics scaled), a step there costing a fraction of a full-size one (the resolution
+    schedule of nerfstudio's splatfacto, ``num_downscales`` / ``resolution_schedule``). 0 = off."""
+    coarse_factor: int = 2
+    """Integer shrink factor of the coarse steps."""
     checkpoint_dir: str | None = None
     """Folder for the resumable checkpoint; None disables checkpoints."""
     checkpoint_every: int = 500
@@ -203,6 +209,18 @@ def _prep_views(images, K, c2ws, device, dtype=torch.float32):
     if Ks.shape != (V, 3, 3) or cams.shape != (V, 4, 4):
         raise StageError(STAGE, f"need one K (3,3) or (V,3,3) and c2ws (V,4,4) for V={V} images")
     return imgs.to(device), Ks.to(device), cams.to(device)
+
+
+def _coarse_views(imgs: Tensor, Ks: Tensor, f: int) -> tuple[Tensor, Tensor]:
+    """Images (V,H,W,3) area-averaged by ``f`` (cropped to a multiple of f) and their intrinsics
+    (pixel centres at integers: c' = (c + 0.5) / f - 0.5)."""
+    V, H, W, _ = imgs.shape
+    h, w = H // f, W // f
+    small = F.avg_pool2d(imgs[:, : h * f, : w * f].permute(0, 3, 1, 2), f).permute(0, 2, 3, 1).contiguous()
+    K2 = Ks.clone()
+    K2[:, :2, :2] /= f
+    K2[:, :2, 2] = (Ks[:, :2, 2] + 0.5) / f - 0.5
+    return small, K2
 
 
 # --- density control --------------------------------------------------------------------------
@@ -484,6 +502,14 @@ def _fit(images, K, c2ws, init_points, init_colors, cfg, callback, history):
     imgs, Ks, cams = _prep_views(images, K, c2ws, dev)
     V, H, W, _ = imgs.shape
     hulls = hull_masks(init_points, Ks, cams, W, H, cfg.hull_erode_px) if cfg.hull_alpha_lambda > 0 else None
+    coarse = None
+    if cfg.coarse_until_iter > 0 and cfg.coarse_factor > 1:
+        coarse = _coarse_views(imgs, Ks, int(cfg.coarse_factor))
+        cH, cW = coarse[0].shape[1:3]
+        c_hulls = None
+        if hulls is not None:
+            c_hulls = hull_masks(init_points, coarse[1], cams, cW, cH, max(0, cfg.hull_erode_px // 2))
+        coarse = coarse + (c_hulls,)
     radius = scene_radius(cams.cpu(), init_points)
     gen = torch.Generator().manual_seed(cfg.seed)
     g = from_points(
@@ -537,26 +563,31 @@ def _fit(images, K, c2ws, init_points, init_colors, cfg, callback, history):
         view = g
         if g.sh_rest.shape[1] and degree < cfg.sh_degree:
             view = g.replace(sh_rest=g.sh_rest[:, : (degree + 1) ** 2 - 1])
-        out = render(view, Ks[v], cams[v], W, H, backend=cfg.backend,
+        if coarse is not None and it < cfg.coarse_until_iter:
+            s_imgs, s_Ks, s_hulls = coarse
+        else:
+            s_imgs, s_Ks, s_hulls = imgs, Ks, hulls
+        sH, sW = s_imgs.shape[1:3]
+        out = render(view, s_Ks[v], cams[v], sW, sH, backend=cfg.backend,
                      background=black if app.active else cfg.background,
                      max_per_pixel=cfg.max_per_pixel)  # fmt: skip
-        gt = imgs[v]
+        gt = s_imgs[v]
         pred = out.rgb
         if app.active:
-            pred = app.appearance().composite(pred, out.alpha, Ks[v], cams[v], v if app.gains else None)
+            pred = app.appearance().composite(pred, out.alpha, s_Ks[v], cams[v], v if app.gains else None)
         if cfg.clamp_render:
             pred = pred.clamp(0, 1)
         l1 = (pred - gt).abs().mean()
         s = ssim(pred, gt)
         loss = (1 - cfg.ssim_lambda) * l1 + cfg.ssim_lambda * (1 - s)
         stats = {"iteration": it, "l1": float(l1.detach()), "ssim": float(s.detach())}
-        if hulls is not None and it >= cfg.hull_alpha_from_iter and bool(hulls[v].any()):
-            hull_loss = (1 - out.alpha[hulls[v]]).mean()
+        if s_hulls is not None and it >= cfg.hull_alpha_from_iter and bool(s_hulls[v].any()):
+            hull_loss = (1 - out.alpha[s_hulls[v]]).mean()
             loss = loss + cfg.hull_alpha_lambda * hull_loss
             stats["hull_alpha"] = float(hull_loss.detach())
         if it >= cfg.reg_from_iter and (cfg.normal_lambda > 0 or cfg.dist_lambda > 0):
             surf_depth = (1 - cfg.depth_ratio) * out.depth + cfg.depth_ratio * out.median_depth
-            n_surf = depth_normals(surf_depth, Ks[v], cams[v]) * out.alpha.detach()[..., None]
+            n_surf = depth_normals(surf_depth, s_Ks[v], cams[v]) * out.alpha.detach()[..., None]
             normal_loss = (1 - (out.normals * n_surf).sum(-1))[1:-1, 1:-1].mean()
             dist_loss = out.distortion.mean()
             loss = loss + cfg.normal_lambda * normal_loss + cfg.dist_lambda * dist_loss
@@ -578,7 +609,7 @@ def _fit(images, K, c2ws, init_points, init_colors, cfg, callback, history):
                 vis = out.visible if out.visible is not None else grad.norm(dim=1) > 0
                 w2c = torch.linalg.inv(cams[v])
                 z = (g.means[vis] @ w2c[:3, :3].T + w2c[:3, 3])[:, 2].clamp_min(1e-6)
-                grad_acc[vis] += grad[vis].norm(dim=1) * z / Ks[v][0, 0] * (W / 2)
+                grad_acc[vis] += grad[vis].norm(dim=1) * z / s_Ks[v][0, 0] * (sW / 2)
                 grad_cnt[vis] += 1
         opt.step()
         opt.zero_grad(set_to_none=True)

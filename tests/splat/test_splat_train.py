@@ -268,3 +268,25 @@ def test_hull_alpha_prior_makes_the_table_opaque(scene):
         holes[lam] = float((np.concatenate(a) < 0.5).mean())
     print(holes)
     assert holes[0.5] < 0.5 * holes[0.0] + 1e-3
+
+
+def test_coarse_views_average_blocks_and_keep_the_projection():
+    from pwtf.splat.stage import scaled_K
+    from pwtf.splat.train import _coarse_views
+
+    rng = np.random.default_rng(0)
+    imgs = torch.tensor(rng.random((2, 9, 13, 3)), dtype=torch.float32)
+    K = np.array([[20.0, 0, 6.2], [0, 21.0, 4.1], [0, 0, 1]])
+    small, K2 = _coarse_views(imgs, torch.tensor(K, dtype=torch.float32).expand(2, 3, 3), 2)
+    assert small.shape == (2, 4, 6, 3)
+    assert torch.allclose(small[1, 2, 3], imgs[1, 4:6, 6:8].reshape(-1, 3).mean(0), atol=1e-6)
+    np.testing.assert_allclose(K2[0].numpy(), scaled_K(K, 0.5), atol=1e-6)
+
+
+def test_coarse_to_fine_fit_reaches_the_floor(scene):
+    """Half the steps on half-size images: the held-out floor of the full-size fit still holds."""
+    s, test = scene, scene["test"]
+    g = fit(s["imgs"][~test], s["K"], s["c2ws"][~test], s["pts"], s["cols"], _cfg(coarse_until_iter=100))
+    res = evaluate(g, s["imgs"][test], s["K"], s["c2ws"][test], background=WHITE)
+    print(f"coarse-to-fine held-out PSNR {res['psnr']:.2f} dB, surfels {len(g)}")
+    assert res["psnr"] > PSNR_FLOOR
