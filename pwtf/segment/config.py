@@ -130,6 +130,16 @@ class SegmentConfig:
     clean_up_s1: the tea spill 115, the board's squares 2-4; the board made the 4 largest colour
     regions, so the spill was never proposed."""
 
+    color_ring: float = 0.02
+    """A colour region is compared with the table in a ring this wide around it (in the table
+    plane; 0: no check): one whose median height over the fitted plane exceeds the ring's by more
+    than ``color_max_step`` is a raised flat top, not a spill, and joins the geometry candidate it
+    borders. A flat top of 12 x 9.6 cm at 4-8 mm lies within the table surface's band, so the local
+    table surface is fitted onto it: its coloured top became a 'color' candidate and the object
+    only its rim."""
+    color_max_step: float = 0.003
+    """That height step (m), raised to ``noise_min_height`` times the measured table noise."""
+
     split_touching: bool = True
     """When the clicks (``points`` / ``pixels``) of two or more named objects are nearest the same
     candidate (touching objects merged into one: a charger plugged into its power strip), split it

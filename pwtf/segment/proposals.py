@@ -15,7 +15,8 @@ through per-pixel face ids) with components that run without a GPU:
    the table, keeps each label's largest connected part and returns stray faces to the background.
 5. :func:`color_regions` adds the flat off-colour regions on the table (a spill) as mesh-connected
    parts of one colour: colour is a property of the vertices, so no view is needed, and the
-   chessboard's black and white squares do not swallow a spill into one track.
+   chessboard's black and white squares do not swallow a spill into one track. A region that
+   stands above the table around it (a low flat top) is no spill: it joins the object it borders.
 """
 
 from __future__ import annotations
@@ -408,10 +409,70 @@ def color_regions(
     _, comp = sparse.csgraph.connected_components(g, directed=False)
     comp = np.where(odd, comp, -1)
     ids, counts = np.unique(comp[comp >= 0], return_counts=True)
+    base = flabels.copy()
     for i in ids[counts >= cfg.min_candidate_faces]:
+        sel = comp == i
+        if _raised(sel, base, info, cfg) is not None:
+            # A raised flat top (a low tray, a book) that the local table surface was fitted onto:
+            # not a spill. Its faces join the geometry candidate they border (its rim), if any.
+            joined = _bordering_label(sel, base, kinds, info)
+            if joined > 0:
+                flabels[sel] = joined
+            continue
         kinds.append("color")
-        flabels[comp == i] = len(kinds)
+        flabels[sel] = len(kinds)
     return flabels, kinds
+
+
+def _raised(sel: np.ndarray, flabels: np.ndarray, info: MeshInfo, cfg: SegmentConfig) -> float | None:
+    """How far (m) the faces ``sel`` stand above the table around them, when that is more than
+    ``color_max_step`` (raised on a noisy table like ``min_height``); None when they lie level with it.
+
+    The table around them: unlabelled, upward-facing vertices outside the region within
+    ``color_ring`` of it (in the table plane), measured over the fitted plane itself (not the local
+    table surface, which a large flat top within its band can lift to its own height)."""
+    if cfg.color_ring <= 0:
+        return None
+    from scipy.spatial import cKDTree
+
+    mesh = info.mesh
+    plane = info.table.plane
+    e1, e2 = plane.basis()
+    v = np.asarray(mesh.vertices)
+    xy = np.stack([v @ e1, v @ e2], 1)
+    region = np.unique(info.faces[sel])
+    lo, hi = xy[region].min(0) - cfg.color_ring, xy[region].max(0) + cfg.color_ring
+    near = np.all((xy >= lo) & (xy <= hi), 1)
+    in_region = np.zeros(len(v), bool)
+    in_region[region] = True
+    labelled = np.zeros(len(v), bool)
+    labelled[np.unique(info.faces[flabels > 0])] = True
+    up = np.asarray(mesh.vertex_normals) @ plane.normal > 0.8
+    ring = np.nonzero(near & ~in_region & ~labelled & up)[0]
+    if len(ring) < 10:
+        return None
+    d, _ = cKDTree(xy[region]).query(xy[ring], distance_upper_bound=cfg.color_ring)
+    ring = ring[np.isfinite(d)]
+    if len(ring) < 10:
+        return None
+    h = plane.height(v)
+    step = float(np.median(h[region]) - np.median(h[ring]))
+    limit = max(cfg.color_max_step, cfg.noise_min_height * info.noise)
+    return step if step > limit else None
+
+
+def _bordering_label(sel: np.ndarray, flabels: np.ndarray, kinds: list[str], info: MeshInfo) -> int:
+    """The geometry / object label sharing most mesh edges with the faces ``sel`` (0: none)."""
+    adj = np.asarray(info.mesh.face_adjacency)
+    if not len(adj):
+        return 0
+    a, b = adj[:, 0], adj[:, 1]
+    other = np.concatenate([flabels[b[sel[a]]], flabels[a[sel[b]]]])
+    other = other[other > 0]
+    other = other[[kinds[k - 1] != "color" for k in other]] if len(other) else other
+    if not len(other):
+        return 0
+    return int(np.bincount(other).argmax())
 
 
 def _chroma(rgb: np.ndarray) -> float:

@@ -191,9 +191,10 @@ def test_a_2d_segmenter_plugs_in_as_a_proposer():
         m = (render.face >= 0) & (rgb[..., 2] > rgb[..., 0] + 60)
         return [proposals.Mask(view, "object", m, np.unique(render.face[m]))] if m.sum() > 20 else []
 
-    mesh = seg_scene.flat_scene()
-    # Colour regions off: they would add the blue top as a 'color' candidate beside the mask's.
-    cfg = SegmentConfig(movable=["box"], points={"box": [0.12, -0.06, 0.06]}, color_regions=False, **FAST)
+    # No spill: with colour regions on, the red spill is the one other candidate (a 'color' one;
+    # an earlier note took it for the blue top).
+    mesh = seg_scene.flat_scene(spill=False)
+    cfg = SegmentConfig(movable=["box"], points={"box": [0.12, -0.06, 0.06]}, **FAST)
     seg = segment(mesh, "move the box", None, cfg, proposers=[blue_things])
     assert [c.kind for c in seg.candidates] == ["object"]
     lo, hi = seg.object_mesh(0).bounds

@@ -96,3 +96,36 @@ def test_a_thin_drum_stick_survives_mask_erosion():
     assert np.ptp(v[:, 0]) > 0.15  # the whole stick, not a piece of it
     # (A check that min_mask_px = 0 loses the stick as the old code did was removed: at this
     # resolution the eroded masks keep enough pixels, so it did not reproduce the old failure.)
+
+
+def test_a_raised_flat_top_is_no_spill_and_stays_with_its_object():
+    """A 12 x 9.6 cm tray 8 mm tall lies within the table surface's 12 mm band, so the local table
+    surface is fitted onto its top: its blue top used to become a 'color' (spill) candidate and
+    the object only its rim. A colour region standing above the table around it now joins the
+    object it borders; the red spill on the table stays a colour candidate."""
+    tray = (0.05, 0.17, -0.07, 0.026, 0.008)
+    mesh = _heightfield([tray])
+    v = mesh.vertices
+    rgb = np.asarray(mesh.visual.vertex_colors).copy()
+    top = v[:, 2] > 0.008 - 1e-4
+    rgb[top, :3] = [40, 60, 200]
+    spill = np.linalg.norm(v[:, :2] - [0.24, 0.04], axis=1) < 0.03
+    rgb[spill, :3] = [200, 40, 30]
+    mesh.visual.vertex_colors = rgb
+    kw = dict(
+        movable=["tray"], targets=["spill"], points={"tray": [0.11, -0.02, 0.008], "spill": [0.24, 0.04, 0.0]}
+    )
+    seg = segment(mesh, "wipe the spill", None, SegmentConfig(**kw, **FAST))
+    assert [c.kind for c in seg.objects] == ["geometry", "color"]
+    tray_v = np.zeros(len(v), bool)
+    tray_v[seg.objects[0].vertices] = True
+    assert tray_v[top].mean() > 0.95  # the whole top belongs to the tray (1.0; the old code 0.59)
+    assert not any(c.kind == "color" and _inside(v[c.vertices], tray).mean() > 0.5 for c in seg.candidates)
+    got = v[seg.objects[1].vertices]
+    assert np.linalg.norm(got[:, :2] - [0.24, 0.04], axis=1).max() < 0.036
+    # Without the check (the old behaviour) the top is a colour candidate and the tray its rim.
+    old = segment(mesh, "wipe the spill", None, SegmentConfig(color_ring=0.0, **kw, **FAST))
+    assert any(c.kind == "color" and _inside(v[c.vertices], tray).mean() > 0.9 for c in old.candidates)
+    old_v = np.zeros(len(v), bool)
+    old_v[old.objects[0].vertices] = True
+    assert old_v[top].mean() < 0.7
