@@ -1,7 +1,7 @@
 """Table of the splat, mesh and twin_metrics stages' metrics over every scene of DVC workspaces.
 
     python bench/mesh_all_scenes.py WORKSPACE [WORKSPACE ...] [--out FILE] [--note TEXT]
-        [--times LOG ...] [--psnr DB] [--depth MM] [--chamfer MM]
+        [--times LOG ...] [--commit SCENE=HASH ...] [--psnr DB] [--depth MM] [--chamfer MM]
 
 Reads ``data/splat/<scene>/metrics.json``, ``data/mesh/<scene>/metrics.json`` and (where present)
 ``data/twin_metrics/<scene>/metrics.json`` of each workspace (the scenes listed in its
@@ -27,7 +27,9 @@ wrong thing or fail; the column ``click layout`` says ``same`` or which task obj
 ``--times`` reads runner logs' ``END <scene> rc=<rc> wall=<s>s [stages=a+b+...]`` lines: the exit
 status and wall time of each ``dvc repro --single-item <stage>@<scene> ...`` call; the column
 ``ran`` lists the stages whose outputs exist; ``commit`` is the END line's ``commit=<hash>`` (where the
-runner wrote one) of the scene's latest call that ran splat or mesh, ``?`` otherwise. Prints the table as Markdown (one row per scene,
+runner wrote one) of the scene's latest call that ran splat or mesh, ``?`` otherwise (``--commit
+SCENE=HASH`` gives it for a scene no runner log covers). ``SSIM``, ``fit CPU s`` (the fit process's
+CPU time, the honest figure on a loaded machine) and ``peak MB`` are the splat stage's. Prints the table as Markdown (one row per scene,
 then min / median / max per column and profile, then the misses) and writes it to ``--out``.
 """
 
@@ -49,9 +51,12 @@ COLUMNS = [
     ("psnr", "PSNR dB", "{:.2f}"),
     ("psnr_raw", "PSNR raw dB", "{:.2f}"),
     ("psnr_plan", "PSNR plan views dB", "{:.2f}"),
+    ("ssim", "SSIM", "{:.3f}"),
     ("depth", "depth err mm", "{:.2f}"),
     ("n_gauss", "Gaussians", "{:.0f}"),
     ("fit_s", "fit s", "{:.0f}"),
+    ("fit_cpu", "fit CPU s", "{:.0f}"),
+    ("peak_mb", "peak MB", "{:.0f}"),
     ("chamfer", "chamfer mm", "{:.2f}"),
     ("acc", "accuracy mm", "{:.2f}"),
     ("comp", "complete mm", "{:.2f}"),
@@ -190,9 +195,12 @@ def scene_row(ws: Path, scene: str, times: dict, targets: dict) -> dict:
             psnr=sp.get("psnr"),
             psnr_raw=sp.get("psnr_raw"),
             psnr_plan=sp.get("psnr_planning_views"),
+            ssim=sp.get("ssim"),
             depth=sp.get("depth_error_mm_median"),
             n_gauss=sp.get("num_gaussians"),
             fit_s=sp.get("fit_time_s"),
+            fit_cpu=sp.get("fit_cpu_s"),
+            peak_mb=sp.get("peak_memory_mb"),
             exposure=sp.get("exposure_matched"),
         )
         if row["psnr"] is None or row["psnr"] < targets["psnr"]:
@@ -269,6 +277,13 @@ def main(argv=None) -> int:
     ap.add_argument("--note", default="", help="text put above the table (date, machine, load)")
     ap.add_argument("--times", nargs="*", type=Path, default=[], help="runner logs with END lines")
     ap.add_argument("--logs", type=Path, default=None, help="folder of per-call dvc repro logs")
+    ap.add_argument(
+        "--commit",
+        nargs="*",
+        default=[],
+        metavar="SCENE=HASH",
+        help="the commit a scene's splat/mesh ran at, where no runner log records it",
+    )
     ap.add_argument("--layouts", action="store_true", help="compare cached layouts with the clicks' layouts")
     ap.add_argument("--psnr", type=float, default=TARGETS["psnr"], help="held-out PSNR target (dB, >=)")
     ap.add_argument(
@@ -278,6 +293,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     targets = {"psnr": args.psnr, "depth": args.depth, "chamfer": args.chamfer}
     times = read_times(args.times)
+    commit_of = dict(c.split("=", 1) for c in args.commit)
     by_scene: dict[str, dict] = {}  # a scene's row from the first workspace that has its metrics
     for ws in args.workspaces:
         pipe = _yaml(ws / "pipeline.yaml")
@@ -285,6 +301,8 @@ def main(argv=None) -> int:
         for s in scenes:
             row = scene_row(ws, s, times, targets)
             row["profile"] = pipe.get("profile", "?")
+            if s in commit_of:
+                row["commit"] = commit_of[s]
             if args.layouts and row["fail"] != ["not run"]:
                 row["layout"] = layout_change(ws, s)
             if s not in by_scene or (row["has"] and not by_scene[s]["has"]):

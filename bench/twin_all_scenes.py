@@ -1,7 +1,7 @@
 """Table of the reconstructed twins' objects (twin_metrics) over every scene of DVC workspaces.
 
     python bench/twin_all_scenes.py WORKSPACE [WORKSPACE ...] [--out FILE] [--note TEXT]
-        [--times LOG ...] [--logs DIR] [--no-dvc-status]
+        [--times LOG ...] [--commit SCENE=HASH ...] [--logs DIR] [--no-dvc-status]
 
 Per scene (the scenes of each workspace's ``pipeline.yaml``; a scene is taken from the first
 workspace that has a mesh for it) one row per object the scene's ``segment`` config names, movable
@@ -17,8 +17,9 @@ An output counts as current when it exists and ``dvc status`` does not call its 
 ``--no-dvc-status`` every existing output counts. ``commit`` is the ``commit=`` of the runner's
 latest ``END <scene> ... stages=<a+b+...> ... commit=<hash>`` line whose stages include
 ``segment``, ``(out of date)`` where the mesh is current but ``dvc status`` calls segment, twin or
-twin_metrics changed (their code moved after that commit) (``--times``; ``?`` for a line without it): the code the twin was built (or failed) at; a
-scene without such a line or message is reported as not run.
+twin_metrics changed (their code moved after that commit) (``--times``; ``?`` for a line without it;
+``--commit SCENE=HASH`` for a scene no runner log covers): the code the twin was built (or failed)
+at; a scene without such a line or message is reported as not run.
 
 The summary per task counts scenes, twins built, failures per stage, and the movable objects that
 meet issue #6's targets (F@5mm >= 0.8, IoU >= 0.7 where defined, centroid <= 5 mm, settle <= 2 mm),
@@ -231,10 +232,18 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--times", nargs="*", type=Path, default=[], help="runner logs with END ... commit= lines"
     )
+    ap.add_argument(
+        "--commit",
+        nargs="*",
+        default=[],
+        metavar="SCENE=HASH",
+        help="the commit a scene's segment/twin ran at, where no runner log records it",
+    )
     ap.add_argument("--logs", type=Path, default=None, help="folder of per-call dvc repro logs")
     ap.add_argument("--no-dvc-status", action="store_true", help="count every existing output as current")
     args = ap.parse_args(argv)
     commits = read_commits(args.times)
+    commits.update({k: (v, 0) for k, v in (c.split("=", 1) for c in args.commit)})
     by_scene: dict[str, dict] = {}
     for ws in args.workspaces:
         scenes = _yaml(ws / "pipeline.yaml").get("scenes") or sorted(
