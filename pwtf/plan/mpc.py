@@ -14,6 +14,7 @@ step, 240 Hz).
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -142,8 +143,118 @@ def role_name_map(world: World, twin: Twin) -> dict[str, str]:
     return out
 
 
-def rename_state(state: SceneState, names: Mapping[str, str]) -> SceneState:
-    """``state`` with twin names replaced by ground-truth names (joints 'obj/joint' too)."""
+AXIS_MIN_ELONGATION = 1.15
+"""A reconstructed object gets a long axis (:func:`object_axes`) only when its footprint is at
+least this much longer than wide (square root of the ratio of its second moments): rounder
+footprints (a cup, a plant pot) have no axis to speak of."""
+
+
+def _collision_points(urdf: Path) -> np.ndarray:
+    """Vertices (N x 3, the link frame) of a single-link URDF's collision meshes (OBJ files)."""
+    import xml.etree.ElementTree as ET
+
+    pts = []
+    root = ET.parse(urdf).getroot()
+    link = root.find("link")
+    for col in link.findall("collision") if link is not None else []:
+        mesh = col.find("geometry/mesh")
+        if mesh is None or not mesh.get("filename", "").endswith(".obj"):
+            continue
+        path = urdf.parent / mesh.get("filename")
+        if not path.is_file():
+            continue
+        scale = np.array([float(x) for x in mesh.get("scale", "1 1 1").split()], float)
+        origin = col.find("origin")
+        xyz = np.zeros(3)
+        rpy = np.zeros(3)
+        if origin is not None:
+            xyz = np.array([float(x) for x in origin.get("xyz", "0 0 0").split()], float)
+            rpy = np.array([float(x) for x in origin.get("rpy", "0 0 0").split()], float)
+        R = np.array(p.getMatrixFromQuaternion(p.getQuaternionFromEuler(rpy.tolist()))).reshape(3, 3)
+        v = [
+            [float(x) for x in line.split()[1:4]]
+            for line in path.read_text().splitlines()
+            if line.startswith("v ")
+        ]
+        if v:
+            pts.append((np.asarray(v, float) * scale) @ R.T + xyz)
+    return np.concatenate(pts) if pts else np.zeros((0, 3))
+
+
+def footprint_axis(points: np.ndarray) -> tuple[float, float]:
+    """(yaw in (-pi/2, pi/2] of the long axis, elongation) of the points' horizontal footprint:
+    the principal axes of the area of their 2-D convex hull (not of the vertices, whose density
+    follows the mesher); elongation = sqrt(major / minor second moment), 1.0 when undefined."""
+    from scipy.spatial import ConvexHull
+
+    xy = np.asarray(points, float)[:, :2]
+    if len(xy) < 3:
+        return 0.0, 1.0
+    try:
+        hull = ConvexHull(xy)
+    except Exception:  # all points on a line or a point: no area
+        return 0.0, 1.0
+    x, y = xy[hull.vertices, 0], xy[hull.vertices, 1]  # counter-clockwise
+    x1, y1 = np.roll(x, -1), np.roll(y, -1)
+    cross = x * y1 - x1 * y
+    area = cross.sum() / 2
+    if area <= 1e-12:
+        return 0.0, 1.0
+    cx, cy = ((x + x1) * cross).sum() / (6 * area), ((y + y1) * cross).sum() / (6 * area)
+    ixx = ((x * x + x * x1 + x1 * x1) * cross).sum() / 12 - area * cx * cx
+    iyy = ((y * y + y * y1 + y1 * y1) * cross).sum() / 12 - area * cy * cy
+    ixy = ((x * y1 + 2 * x * y + 2 * x1 * y1 + x1 * y) * cross).sum() / 24 - area * cx * cy
+    w, v = np.linalg.eigh(np.array([[ixx, ixy], [ixy, iyy]]))
+    yaw = float(np.arctan2(v[1, 1], v[0, 1]))
+    yaw = math.remainder(yaw, math.pi)
+    if yaw <= -math.pi / 2 + 1e-12:
+        yaw += math.pi
+    return yaw, float(np.sqrt(w[1] / max(w[0], 1e-18)))
+
+
+def object_axes(twin: Twin, twin_json) -> dict[str, float]:
+    """Twin object name -> yaw (rad, about the object's own z) that turns its frame's x onto its
+    long horizontal axis; only for a reconstructed twin.
+
+    A reconstructed object's frame is the table's at the scan (identity orientation): its
+    quaternion says nothing about which way the object lies. The tasks' progress measures read
+    an object's axes from its quaternion as the synthetic assets define them (the cucumber's and
+    the basket's long axis is their x), so the oracle turns each elongated reconstructed object's
+    frame by the long axis of its footprint (:func:`footprint_axis` on its collision mesh): the
+    twin's own geometry, never the ground truth. Without it the approach measure asked the
+    fingers to close along the reconstructed cucumber (it lies along y; its frame says x), and the
+    default main job's first pinch came at step 27 of 30. A ground-truth twin's frames are the
+    assets' own: none."""
+    if twin.source != "reconstruction":
+        return {}
+    base = Path(twin_json).parent
+    out = {}
+    for o in twin.objects:
+        if not o.movable or not o.urdf:
+            continue
+        urdf = base / o.urdf
+        if not urdf.is_file():
+            continue
+        pts = _collision_points(urdf)
+        if len(pts) < 3:
+            continue
+        yaw, elongation = footprint_axis(pts)
+        if elongation >= AXIS_MIN_ELONGATION:
+            out[o.name] = yaw
+    return out
+
+
+def _turned(obj: ObjectState, yaw: float) -> ObjectState:
+    """``obj`` with its frame turned by ``yaw`` about its own z (position unchanged)."""
+    q = p.multiplyTransforms([0, 0, 0], obj.quaternion, [0, 0, 0], p.getQuaternionFromEuler([0, 0, yaw]))[1]
+    return dataclasses.replace(obj, quaternion=list(q))
+
+
+def rename_state(
+    state: SceneState, names: Mapping[str, str], axes: Mapping[str, float] | None = None
+) -> SceneState:
+    """``state`` with twin names replaced by ground-truth names (joints 'obj/joint' too);
+    ``axes`` (twin name -> yaw, :func:`object_axes`) turns those objects' frames first."""
 
     def n(x: str) -> str:
         return names.get(x, x)
@@ -152,8 +263,9 @@ def rename_state(state: SceneState, names: Mapping[str, str]) -> SceneState:
         obj, _, rest = key.partition("/")
         return f"{n(obj)}/{rest}" if rest else n(obj)
 
+    axes = axes or {}
     return SceneState(
-        objects={n(k): v for k, v in state.objects.items()},
+        objects={n(k): (_turned(v, axes[k]) if k in axes else v) for k, v in state.objects.items()},
         joints={j(k): v for k, v in state.joints.items()},
         contacts=[
             Contact(*sorted((n(c.a), n(c.b))), c.force, c.penetration, c.fingers, c.pinched)
@@ -180,31 +292,36 @@ worth less than an outcome as good that completes (the paper's code, too, scores
 rollouts last)."""
 
 
-def oracle_score_fn(task, goal: dict, names: Mapping[str, str] | None = None) -> Callable[[Any], float]:
+def oracle_score_fn(
+    task, goal: dict, names: Mapping[str, str] | None = None, axes: Mapping[str, float] | None = None
+) -> Callable[[Any], float]:
     """outcome (dict or :class:`RolloutResult`) -> the task's progress on the simulated state,
-    less :data:`ORACLE_TRUNCATION_PENALTY` when the rollout was truncated."""
-    names = dict(names or {})
+    less :data:`ORACLE_TRUNCATION_PENALTY` when the rollout was truncated. ``axes``: see
+    :func:`object_axes`."""
+    names, axes = dict(names or {}), dict(axes or {})
 
     def score(outcome) -> float:
         if isinstance(outcome, RolloutResult):
             state, truncated = outcome.state, outcome.truncated
         else:
             state, truncated = state_from_outcome(outcome), bool(outcome.get("truncated"))
-        value = float(task.progress(rename_state(state, names), goal))
+        value = float(task.progress(rename_state(state, names, axes), goal))
         return value - ORACLE_TRUNCATION_PENALTY * float(truncated)
 
     score.__qualname__ = f"progress[{task.name}]"
     return score
 
 
-def oracle_stage_fn(task, goal: dict, names: Mapping[str, str] | None = None) -> Callable[[Any], int]:
+def oracle_stage_fn(
+    task, goal: dict, names: Mapping[str, str] | None = None, axes: Mapping[str, float] | None = None
+) -> Callable[[Any], int]:
     """outcome (dict or :class:`RolloutResult`) -> index of the task's current subtask
     (:meth:`pwtf.tasks.base.Task.current_subtask`), for the oracle's ``current_subtask``."""
-    names = dict(names or {})
+    names, axes = dict(names or {}), dict(axes or {})
 
     def stage(outcome) -> int:
         state = outcome.state if isinstance(outcome, RolloutResult) else state_from_outcome(outcome)
-        return int(task.current_subtask(rename_state(state, names), goal))
+        return int(task.current_subtask(rename_state(state, names, axes), goal))
 
     return stage
 
@@ -383,11 +500,13 @@ def run_episode(
     render_fn: RenderFn = tiny_render,
     method: str = "pwtf",
     progress: bool = False,
+    axes: Mapping[str, float] | None = None,
 ) -> Episode:
     """Plan and execute in the twin until the task's success criterion holds or the budget ends.
 
     ``task`` is a :class:`pwtf.tasks.Task`, ``goal`` its goal specification, ``names`` the
-    twin -> goal name map (identity by default). Writes episode.json, actions.json,
+    twin -> goal name map (identity by default), ``axes`` the reconstructed objects' long axes
+    (:func:`object_axes`, as the oracle's score uses them) for the success check. Writes episode.json, actions.json,
     trajectory.json, the video of the executed trajectory and the prompt grids under ``out_dir``
     and returns the episode. ``progress`` shows a bar over the steps with the task's progress in
     the twin (the stage turns it on; the suite has its own bar per trial).
@@ -398,7 +517,7 @@ def run_episode(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     instruction = instruction or task.instruction
-    names = dict(names or {})
+    names, axes = dict(names or {}), dict(axes or {})
     t_start = time.perf_counter()
     rng = np.random.default_rng(cfg.seed)
     tw = load(twin_json)
@@ -512,7 +631,7 @@ def run_episode(
                 )
             cmd_closed = bool(action[6] >= 0.5)
             t0 = time.perf_counter()
-            twin_state = rename_state(capture(tw.lw), names)
+            twin_state = rename_state(capture(tw.lw), names, axes)
             done_now = bool(task.success(twin_state, goal))
             # Locked fingers never try or release a grasp (a failed trial would open them).
             trials = cfg.grasp_trials and not fingers_locked
@@ -530,7 +649,7 @@ def run_episode(
             for m in motions:
                 trajectory += m.trajectory
                 traj_step += [k] * len(m.trajectory)
-            twin_state = rename_state(capture(tw.lw), names)
+            twin_state = rename_state(capture(tw.lw), names, axes)
             success = bool(task.success(twin_state, goal))
             progress = float(task.progress(twin_state, goal))
             executed.append(
@@ -658,9 +777,10 @@ def plan(
     twin = schemas.load(twin_json, Twin, stage="plan")
     task = get_task(world.task)
     names = role_name_map(world, twin)
-    critic = make_critic(critic_cfg, score_fn=oracle_score_fn(task, world.goal, names))
+    axes = object_axes(twin, twin_json)
+    critic = make_critic(critic_cfg, score_fn=oracle_score_fn(task, world.goal, names, axes))
     if hasattr(critic, "set_stages"):  # the oracle's subtasks: the task's progress stages
-        critic.set_stages(task.subtasks(world.goal), oracle_stage_fn(task, world.goal, names))
+        critic.set_stages(task.subtasks(world.goal), oracle_stage_fn(task, world.goal, names, axes))
     if hasattr(critic, "set_action_subspace"):  # the oracle's locks: what the task needs
         critic.set_action_subspace(not task.needs_rotation, not task.needs_fingers, task.keep_closed)
     cfg = cfg or MpcConfig()
@@ -677,4 +797,5 @@ def plan(
         names,
         render_fn,
         progress=progress,
+        axes=axes,
     )

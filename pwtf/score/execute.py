@@ -299,6 +299,9 @@ class Inputs:
     dt: float
     names: dict[str, str]
     """Twin object name -> ground-truth name."""
+    axes: dict[str, float] = field(default_factory=dict)
+    """Reconstructed twin object -> long-axis yaw (:func:`pwtf.plan.mpc.object_axes`), so the twin's
+    progress and success are judged as the planner judged them."""
 
 
 def data_layout(episode_dir) -> tuple[Path | None, str, str]:
@@ -331,7 +334,7 @@ def _twin_path(episode_dir: Path, scene: str, cfg: ScoreConfig) -> Path:
 
 def load_inputs(world_json, episode_dir, cfg: ScoreConfig) -> Inputs:
     """Read and cross-check world.json, the episode folder and the twin; StageError on any mismatch."""
-    from pwtf.plan.mpc import role_name_map
+    from pwtf.plan.mpc import object_axes, role_name_map
 
     world_json, episode_dir = Path(world_json), Path(episode_dir)
     world = schemas.load(world_json, World, stage=STAGE)
@@ -380,7 +383,10 @@ def load_inputs(world_json, episode_dir, cfg: ScoreConfig) -> Inputs:
     names = role_name_map(world, twin)
     _check_layout(world, twin, names, cfg, world_json, twin_json)
     targets, plan_step, dt = _read_trajectory(episode_dir / "trajectory.json", episode)
-    return Inputs(world_json, world, episode_dir, episode, twin_json, twin, targets, plan_step, dt, names)
+    axes = object_axes(twin, twin_json)
+    return Inputs(
+        world_json, world, episode_dir, episode, twin_json, twin, targets, plan_step, dt, names, axes
+    )
 
 
 def _check_layout(
@@ -763,7 +769,7 @@ def _twin_states(tw, inp: Inputs, source: str, state_files: list[Path], cfg: Sco
         else:
             for r in np.flatnonzero(inp.plan_step == s.index):
                 replay.step(inp.targets[r], s.index)
-        out.append(rename_state(capture(tw.lw), inp.names))
+        out.append(rename_state(capture(tw.lw), inp.names, inp.axes))
     return out
 
 
@@ -810,7 +816,7 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
                     "set score.twin_source=replay or re-run the plan stage",
                 )
         gt_start = capture(lw)
-        twin_start = rename_state(capture(tw.lw), inp.names)
+        twin_start = rename_state(capture(tw.lw), inp.names, inp.axes)
         limits = check_limits(inp.targets, lw.robot, cfg.limit_tolerance_rad)
         # Joint velocity limits: slow the commanded trajectory down (or refuse it), see ScoreConfig.
         vmax = joint_speed_limits(lw.robot) * cfg.joint_speed_fraction
@@ -898,7 +904,7 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
                     p.performCollisionDetection(physicsClientId=tw.client)
                 t_sim += time.perf_counter() - t1
                 gt_state = capture(lw)
-                twin_state = rename_state(capture(tw.lw), inp.names)
+                twin_state = rename_state(capture(tw.lw), inp.names, inp.axes)
                 plan_step = steps_by_index[k]
                 gt_now = broken_joints(lw, sync=False)
                 twin_now = {
