@@ -181,10 +181,18 @@ def _collision_points(urdf: Path) -> np.ndarray:
     return np.concatenate(pts) if pts else np.zeros((0, 3))
 
 
+AXIS_SIGN_SHIFT = 0.01
+"""The long axis points to the footprint's wider end when the area centroid sits at least this
+fraction of the length off the middle (else its yaw is taken in (-pi/2, pi/2])."""
+
+
 def footprint_axis(points: np.ndarray) -> tuple[float, float]:
-    """(yaw in (-pi/2, pi/2] of the long axis, elongation) of the points' horizontal footprint:
-    the principal axes of the area of their 2-D convex hull (not of the vertices, whose density
-    follows the mesher); elongation = sqrt(major / minor second moment), 1.0 when undefined."""
+    """(yaw of the long axis, elongation) of the points' horizontal footprint: the principal axes
+    of the area of their 2-D convex hull (not of the vertices, whose density follows the mesher);
+    elongation = sqrt(major / minor second moment), 1.0 when undefined. The axis points to the
+    wider end, where the hull's area centroid lies (a drum stick's ball head, the synthetic
+    assets' +x), when that end is clear (:data:`AXIS_SIGN_SHIFT`); else the yaw is in
+    (-pi/2, pi/2] (a symmetric cucumber or basket: either way is the same axis)."""
     from scipy.spatial import ConvexHull
 
     xy = np.asarray(points, float)[:, :2]
@@ -209,6 +217,11 @@ def footprint_axis(points: np.ndarray) -> tuple[float, float]:
     yaw = math.remainder(yaw, math.pi)
     if yaw <= -math.pi / 2 + 1e-12:
         yaw += math.pi
+    u = np.array([math.cos(yaw), math.sin(yaw)])
+    along = np.c_[x, y] @ u
+    length = float(along.max() - along.min())
+    if float(np.array([cx, cy]) @ u) < (along.max() + along.min()) / 2 - AXIS_SIGN_SHIFT * length:
+        yaw = math.remainder(yaw + math.pi, 2 * math.pi)
     return yaw, float(np.sqrt(w[1] / max(w[0], 1e-18)))
 
 

@@ -40,9 +40,14 @@ def test_footprint_axis_of_a_turned_box_not_its_vertex_density():
     crowd = np.c_[rng.uniform(0.06, 0.075, 400), rng.uniform(-0.02, 0.02, 400), np.zeros(400)]
     pts = np.r_[local, crowd] @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]).T
     got, elongation = footprint_axis(pts)
-    assert -math.pi / 2 < got <= math.pi / 2
     assert _mod_pi(got - yaw) < 1e-6
     assert abs(elongation - 0.15 / 0.04) < 1e-6
+    # a tapered footprint (a mallet's handle and head): the axis points to the wide end
+    taper = np.array([[-0.12, -0.012, 0], [-0.12, 0.012, 0], [0.12, -0.018, 0], [0.12, 0.018, 0]])
+    for turn in (0.3, 2.5, -2.0):
+        c, s = math.cos(turn), math.sin(turn)
+        got = footprint_axis(taper @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]).T)[0]
+        assert abs(math.remainder(got - turn, 2 * math.pi)) < 1e-6, turn
     disc = np.c_[np.cos(np.linspace(0, 6.2, 40)), np.sin(np.linspace(0, 6.2, 40)), np.zeros(40)] * 0.04
     assert footprint_axis(disc)[1] < AXIS_MIN_ELONGATION
     assert footprint_axis(np.zeros((2, 3))) == (0.0, 1.0)
