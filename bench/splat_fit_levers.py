@@ -84,6 +84,23 @@ def step_cost(ply: Path, imgs, K, c2ws, cfg, n: int = 8) -> dict:
     return res
 
 
+def mesh_metrics(g, poses_dir: Path, gt_dir: Path, mesh_cfg, out_dir: Path) -> dict:
+    """The mesh stage on this fit (TSDF of its median depth from the scan's cameras): chamfer,
+    accuracy and completeness in mm against the true surface of ``gt_dir/world.json``."""
+    from pwtf.mesh.ground_truth import world_surface
+    from pwtf.mesh.stage import main as mesh_main
+    from pwtf.mesh.stage import rendered_depth_source
+    from pwtf.mesh.tsdf import MeshConfig
+    from pwtf.splat.render import render
+
+    cams_json = poses_dir / "cameras.json"
+    cams = st.schemas.load(cams_json, st.schemas.Cameras, "mesh")
+    depth = rendered_depth_source(render, g, cams, backend="numba")
+    gt = world_surface(gt_dir / "world.json")
+    m = mesh_main(cams_json, depth, out_dir, as_dataclass(MeshConfig, mesh_cfg), gt_mesh=gt)
+    return {k: round(float(m[k]), 3) for k in ("chamfer_mm", "accuracy_mm", "completeness_mm") if k in m}
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--poses", type=Path, required=True, help="data/poses/<scene>")
@@ -102,12 +119,23 @@ def main(argv=None) -> dict:
     ap.add_argument("--step-cost", type=Path, default=None, metavar="PLY",
                     help="instead of a fit: CPU ms/step of both backends starting from this fitted model")  # fmt: skip
     ap.add_argument("--json", type=Path, default=None, help="also write the result here")
+    ap.add_argument("--mesh", type=Path, default=None, metavar="DIR",
+                    help="also run the mesh stage on the fit into DIR and report chamfer (needs --gt)")  # fmt: skip
+    ap.add_argument("--mesh-from", type=Path, default=None, metavar="SPLAT_DIR",
+                    help="instead of a fit: mesh SPLAT_DIR/gaussians.ply into --mesh DIR")  # fmt: skip
     ap.add_argument("--label", default="")
     ap.add_argument("--out", type=Path, default=None,
                     help="also write the fit here: gaussians.ply, appearance.json (for bench/splat_error_map.py)")  # fmt: skip
     a = ap.parse_args(argv)
 
-    cfg = as_dataclass(st.SplatStageConfig, compose(a.scene, a.profile, a.set).splat)
+    conf = compose(a.scene, a.profile, a.set)
+    cfg = as_dataclass(st.SplatStageConfig, conf.splat)
+    if a.mesh_from is not None:
+        from pwtf.splat.ply import read_ply
+
+        res = mesh_metrics(read_ply(a.mesh_from / "gaussians.ply"), a.poses, a.gt, conf.mesh, a.mesh)
+        print(json.dumps(res))
+        return res
     (imgs, K, c2ws), (h_imgs, h_K, h_c2w), (xyz, rgb), bg = load_inputs(a.poses, cfg)
     tcfg = dataclasses.replace(cfg.train, checkpoint_dir=None, background=bg, progress=False)
     if a.step_cost is not None:
@@ -156,6 +184,8 @@ def main(argv=None) -> dict:
             if views:
                 pm = st._planning_metrics(g, app, views)
                 res["psnr_planning_views"] = round(pm["psnr_planning_views"], 3)
+    if a.mesh is not None and a.gt is not None:
+        res.update(mesh_metrics(g, a.poses, a.gt, conf.mesh, a.mesh))
     if a.out is not None:
         from pwtf.io import write_json
         from pwtf.splat.ply import write_ply
