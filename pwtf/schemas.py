@@ -367,6 +367,9 @@ class TwinObject:
     joints: list[Joint] = field(default_factory=list)
     links: dict[str, str] = field(default_factory=dict)
     breakable_joints: list[BreakableJoint] = field(default_factory=list)
+    link_gaussians: dict[str, str] = field(default_factory=dict)
+    """URDF child link name -> PLY of the Gaussians of that jointed part, in the link's own URDF
+    frame (relative); they follow the link's joint. Empty: ``gaussians`` holds all of them."""
 
 
 def check_breakable_parents(objects) -> None:

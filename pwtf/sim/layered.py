@@ -15,7 +15,9 @@ A future is composited, per pixel by depth, from
 pose, then the gripper) — the reference the layered result is compared with.
 
 Where the Gaussians come from (:func:`scene_splats`): the twin's ``background_gaussians`` (table
-frame) and each object's ``gaussians`` (object-local = the URDF base frame). Where a twin has none
+frame), each object's ``gaussians`` (object-local = the URDF base frame) and, for a jointed object,
+each child link's ``link_gaussians`` (that link's URDF frame: a pressed key's Gaussians move with
+the key, its keyboard's stay). Where a twin has none
 (the ground-truth twin), they are sampled from the object's visual meshes (texture colours, face
 normals, spacing from :class:`LayeredConfig`); :attr:`SceneSplats.source` says which.
 
@@ -219,19 +221,24 @@ def scene_splats(tw, cfg: LayeredConfig | None = None) -> SceneSplats:
         body = tw.bodies[o.name]
         n_links = p.getNumJoints(body, physicsClientId=cid)
         moving = o.movable or n_links > 0
-        if o.gaussians and n_links == 0:
-            g = read_ply(base / o.gaussians)
-            used.add("twin")
-            if moving:
-                parts.append(Part(o.name, body, -1, g))
-            else:
-                static.append(_transformed(g, part_pose(cid, body, -1)))
-            continue
-        used.add("mesh_samples")
-        visuals = _urdf_visuals(base / o.urdf)
         link_index = {-1: p.getBodyInfo(body, physicsClientId=cid)[0].decode()}
         for j in range(n_links):
             link_index[j] = p.getJointInfo(body, j, physicsClientId=cid)[12].decode()
+        # The twin's own Gaussians where every link has its own (a twin without ``link_gaussians``
+        # keeps a jointed part's Gaussians on the base: its meshes are sampled instead).
+        if o.gaussians and all(link_index[j] in o.link_gaussians for j in range(n_links)):
+            used.add("twin")
+            for link, lname in link_index.items():
+                g = read_ply(base / (o.gaussians if link < 0 else o.link_gaussians[lname]))
+                if len(g) == 0:
+                    continue
+                if moving and (o.movable or link >= 0):
+                    parts.append(Part(o.name if link < 0 else f"{o.name}/{lname}", body, link, g))
+                else:
+                    static.append(_transformed(g, part_pose(cid, body, link)))
+            continue
+        used.add("mesh_samples")
+        visuals = _urdf_visuals(base / o.urdf)
         for link, lname in link_index.items():
             meshes = visuals.get(lname, [])
             if not meshes:

@@ -56,6 +56,37 @@ class TwinWorld:
             p.disconnect(self.client)
 
 
+def link_rest_frames(urdf) -> dict:
+    """Child link name -> 4x4 pose of its URDF frame in the base link's frame, every joint at 0
+    (from the joints' ``origin`` elements; chains of links are composed)."""
+    import xml.etree.ElementTree as ET
+
+    import numpy as np
+
+    joints = {}
+    for j in ET.parse(urdf).getroot().findall("joint"):
+        T = np.eye(4)
+        org = j.find("origin")
+        if org is not None:
+            T[:3, 3] = [float(v) for v in org.get("xyz", "0 0 0").split()]
+            rpy = [float(v) for v in org.get("rpy", "0 0 0").split()]
+            T[:3, :3] = np.array(p.getMatrixFromQuaternion(p.getQuaternionFromEuler(rpy))).reshape(3, 3)
+        joints[j.find("child").get("link")] = (j.find("parent").get("link"), T)
+    out = {}
+
+    def frame(link, depth=0):
+        if link not in joints or depth > len(joints):
+            return np.eye(4)
+        if link not in out:
+            parent, T = joints[link]
+            out[link] = frame(parent, depth + 1) @ T
+        return out[link]
+
+    for link in joints:
+        frame(link)
+    return out
+
+
 def twin_as_world(twin: Twin) -> World:
     """The twin as a World (empty goal: the twin never knows the task's goal)."""
     objects = []

@@ -56,6 +56,14 @@ def compose_gaussians(twin_json, poses: dict[str, np.ndarray] | None = None, exc
         g = read_ply(twin_json.parent / o.gaussians)
         if len(g.means):
             parts.append(g.transformed(T))
+        if o.link_gaussians:  # jointed parts, each in its link's frame: at rest (joints at 0)
+            from pwtf.twin.load import link_rest_frames
+
+            frames = link_rest_frames(twin_json.parent / o.urdf)
+            for link, rel in o.link_gaussians.items():
+                g = read_ply(twin_json.parent / rel)
+                if len(g.means):
+                    parts.append(g.transformed(np.asarray(T) @ frames.get(link, np.eye(4))))
     parts = [g for g in parts if len(g.means)]
     return Gaussians.cat(parts) if parts else None
 

@@ -18,7 +18,10 @@ Per object (from :func:`pwtf.segment.segment`):
   the object starts ``clearance_m`` above the table and settles at load.
 * **Gaussians** — a Gaussian belongs to the object whose closed mesh is nearest, if that distance is
   below :attr:`ReconstructConfig.gaussian_radius` and smaller than its distance to the background
-  mesh; stored in object-local coordinates (``objects/<name>/gaussians.ply``).
+  mesh; stored in object-local coordinates (``objects/<name>/gaussians.ply``). An object's Gaussians
+  nearer one of its jointed parts' closed meshes than its base's go with that part, in the part
+  link's frame (``objects/<name>/<link>_gaussians.ply``, twin.json ``link_gaussians``), so they
+  follow the joint.
 
 The background (everything else, with the table patched under the objects) is one static body:
 a thick box under the table plane plus the background's parts above the table as a concave mesh.
@@ -139,7 +142,8 @@ class TwinBuildConfig:
     flat_lift_m: float = 0.0003
     """Flat objects (spills) are drawn this far above the table plane (visual only)."""
     clearance_m: float = 0.001
-    """Objects start this far above the table (lowest collision point) and settle at load."""
+    """Movable objects start this far above the table (lowest collision point) and settle at load;
+    ``static`` ones stay where they were seen."""
     gaussian_radius: float = 0.02
     """A Gaussian farther than this from every object mesh stays in the background. Measured on the
     cucumber_basket test scene (surface samples, 3 mm noise): 0.5 cm loses 13 % of the cucumber's
@@ -650,6 +654,14 @@ def anchor_gaussians(
     return np.where((best < radius) & (best <= d_bg), k + 1, 0).astype(np.int64)
 
 
+def split_part_gaussians(means: np.ndarray, b: BuiltObject) -> np.ndarray:
+    """(N,) -1 = the base link, i = part i of ``b.parts``: the nearest of the base's and the parts'
+    closed meshes (table frame) for each of an object's Gaussian ``means``."""
+    meshes = [b.base_mesh, *(m for _, m, _ in b.parts)]
+    d = np.stack([_distance(m, means) for m in meshes]) if len(means) else np.zeros((len(meshes), 0))
+    return d.argmin(0) - 1
+
+
 def background_collision(
     bg: trimesh.Trimesh, plane: Plane, object_meshes: list[trimesh.Trimesh], cfg: ReconstructConfig
 ) -> trimesh.Trimesh | None:
@@ -694,6 +706,11 @@ class BuiltObject:
     joints: list = field(default_factory=list)
     """schemas.Joint of the user-declared moving parts (:class:`JointRegion`)."""
     links: dict = field(default_factory=dict)
+    parts: list = field(default_factory=list)
+    """Jointed parts: [(link name, its closed mesh (table frame), its link frame's origin (table
+    frame, axes aligned with the table's))]."""
+    base_mesh: trimesh.Trimesh | None = None
+    """With ``parts``: the base link's closed mesh (the body without its parts), table frame."""
 
     @property
     def flat(self) -> bool:
@@ -801,10 +818,11 @@ def build_twin(
         method, hulls = decompose(d / "visual.obj", d / "collision.obj", cfg)
         mass = max(cfg.min_mass, body.volume * density)
         inertia = voxel_inertia(body, com, mass)
-        children, joints, links, hv_parts = [], [], {}, []
+        children, joints, links, hv_parts, part_frames = [], [], {}, [], []
         for jname, jr, part in split:
             child = part_link(jname, jr, part, com, density, d, _rgba(surface), cfg.min_mass)
             children.append(child)
+            part_frames.append((jr.link, part.mesh, com + child["xyz"]))
             hv_parts.append(obj_vertices(d / f"{jr.link}_collision.obj") + com + child["xyz"])
             joints.append(
                 schemas.Joint(
@@ -825,10 +843,12 @@ def build_twin(
         )
         hv = np.concatenate([obj_vertices(d / "collision.obj") + com, *hv_parts])
         lift = max(0.0, cfg.clearance_m - float(seg.plane.height(hv).min())) if len(hv) else cfg.clearance_m
+        if c.name in cfg.static:
+            lift = 0.0  # never settles: stays where it was seen (its Gaussians with it)
         pose = Pose([float(x) for x in com + lift * seg.plane.normal], [0.0, 0.0, 0.0, 1.0])
-        built.append(
-            BuiltObject(c.name, c.role, solid, com, mass, hulls, method, pose, solid.mesh, joints, links)
-        )
+        b = BuiltObject(c.name, c.role, solid, com, mass, hulls, method, pose, solid.mesh, joints, links)
+        b.parts, b.base_mesh = part_frames, (body.mesh if split else None)
+        built.append(b)
         object_meshes.append(solid.mesh)
         stats["objects"][c.name] = {
             "com": com.tolist(),
@@ -874,23 +894,33 @@ def build_twin(
     )
     # Gaussians.
     bg_gauss = ""
-    gaussian_paths = {}
+    gaussian_paths, link_gaussian_paths = {}, {}
     if gaussians is not None:
         import torch
 
         means = gaussians.means.detach().cpu().numpy().astype(np.float64)
         owner = anchor_gaussians(means, object_meshes, bg, cfg.gaussian_radius)
         for k, b in enumerate(built):
-            sel = torch.as_tensor(np.nonzero(owner == k + 1)[0])
-            g = gaussians.select(sel)
-            g = g.replace(
-                means=g.means - torch.as_tensor(b.com, dtype=g.means.dtype),
-                object_id=torch.full((len(sel),), k + 1, dtype=torch.int64),
-            )
-            rel = f"objects/{slug(b.name)}/gaussians.ply"
-            write_ply(out_dir / rel, g)
-            gaussian_paths[b.name] = rel
-            stats["objects"][b.name]["gaussians"] = int(len(sel))
+            idx = np.nonzero(owner == k + 1)[0]
+            # A jointed part's Gaussians (nearest its own closed mesh, not the base's) go with its
+            # link, stored in the link's frame, so they follow the joint.
+            link_of = split_part_gaussians(means[idx], b) if b.parts else np.full(len(idx), -1)
+            for i, (link, _, origin) in [(-1, (None, None, b.com)), *enumerate(b.parts)]:
+                sel = torch.as_tensor(idx[link_of == i])
+                g = gaussians.select(sel)
+                g = g.replace(
+                    means=g.means - torch.as_tensor(origin, dtype=g.means.dtype),
+                    object_id=torch.full((len(sel),), k + 1, dtype=torch.int64),
+                )
+                rel = f"objects/{slug(b.name)}/" + ("gaussians.ply" if i < 0 else f"{link}_gaussians.ply")
+                write_ply(out_dir / rel, g)
+                if i < 0:
+                    gaussian_paths[b.name] = rel
+                    stats["objects"][b.name]["gaussians"] = int(len(sel))
+                else:
+                    link_gaussian_paths.setdefault(b.name, {})[link] = rel
+                    jname = next(j.name for j in b.joints if j.link == link)
+                    stats["objects"][b.name]["parts"][jname]["gaussians"] = int(len(sel))
         sel = torch.as_tensor(np.nonzero(owner == 0)[0])
         g = gaussians.select(sel)
         write_ply(
@@ -911,6 +941,7 @@ def build_twin(
             gaussians=gaussian_paths.get(b.name, ""),
             joints=list(b.joints),
             links=dict(b.links),
+            link_gaussians=link_gaussian_paths.get(b.name, {}),
         )
         for b in built
     ]
