@@ -68,9 +68,12 @@ class ActionConfig:
     the default dropped with 1e-5 and with 1e-6 (a 1 um action change kept it), so it is off by
     default. (Loosening only the steps where the robot touches nothing dropped all 3 grasps that
     held in 18 trials on the ground-truth and ci twins.)"""
-    solver_iterations: int | None = 30
+    solver_iterations: int | None = None
     """pybullet's ``numSolverIterations`` during the action (:data:`DEFAULT_SOLVER_ITERATIONS`, 50,
-    is restored after it); None keeps pybullet's 50. 77 % of a rollout's physics is the contact
+    is restored after it); None keeps pybullet's 50. The default is 50 again: with 30, the
+    ground-truth-twin suite (oracle, ci planner, seed 0) lost play_drum_s0 and _s1, which both
+    succeed with 50 (s1 carried the stick to progress 0.90 above the drum and never struck; s0
+    dropped it at step 22), so 30 is an opt-in speed lever only. 77 % of a rollout's physics is the contact
     solver, which runs all its iterations every step; 30 cut the physics CPU per rollout by 29 %
     (40 = -15 %, 20 = -37 %) on the reconstructed default cucumber_basket_s0 twin (60 candidates
     from ``bench/plan.py``'s start state, min of 5 interleaved runs, under load). Grasps kept: the

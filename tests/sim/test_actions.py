@@ -114,12 +114,12 @@ def test_opt_in_loose_solver_agrees_in_free_space_and_is_undone(cucumber_twin):
 
 
 def test_actions_run_with_fewer_solver_iterations_and_restore_the_default(cucumber_twin):
-    """``ActionConfig.solver_iterations`` (30 by default, for speed): every simulation step of an
-    action runs with it, pybullet's 50 is back afterwards, and a move through free space ends where
-    it does with 50 iterations."""
+    """``ActionConfig.solver_iterations`` (an opt-in speed lever; None = pybullet's 50 by default):
+    every simulation step of an action runs with it, pybullet's 50 is back afterwards, and a move
+    through free space ends where it does with 50 iterations."""
     from pwtf.sim.actions import DEFAULT_SOLVER_ITERATIONS, ActionConfig
 
-    assert ActionConfig().solver_iterations == 30
+    assert ActionConfig().solver_iterations is None
     tw = load(cucumber_twin[1])
     try:
         cid = tw.client
@@ -129,13 +129,13 @@ def test_actions_run_with_fewer_solver_iterations_and_restore_the_default(cucumb
 
         seen: list[int] = []
         up = [0, 0, 0.05, 0, 0, 0.1, 0]
-        r30 = execute(tw, tw.state_id, up, on_step=lambda k: seen.append(iterations()))
+        r30 = execute(
+            tw, tw.state_id, up, ActionConfig(solver_iterations=30), lambda k: seen.append(iterations())
+        )
         assert set(seen) == {30} and len(seen) == r30.steps
         assert iterations() == DEFAULT_SOLVER_ITERATIONS
         seen.clear()
-        r50 = execute(
-            tw, tw.state_id, up, ActionConfig(solver_iterations=None), lambda k: seen.append(iterations())
-        )
+        r50 = execute(tw, tw.state_id, up, on_step=lambda k: seen.append(iterations()))
         assert set(seen) == {DEFAULT_SOLVER_ITERATIONS}
         ee = np.array(r30.state.robot.ee_position) - r50.state.robot.ee_position
         assert np.linalg.norm(ee) < 1e-3
