@@ -160,6 +160,19 @@ class TwinBuildConfig:
     robot takes precedence)."""
     robot_yaw_deg: float = 90.0
     """Franka base yaw for the same case."""
+    robot_crop: bool = True
+    """Cut the robot out of the captured background (mesh and Gaussians) before the twin is built:
+    everything in a vertical cylinder around the robot's mount (``robot_crop_radius_m``), between
+    ``robot_crop_min_height_m`` and ``robot_crop_max_height_m`` over the table plane, so the twin
+    holds no frozen copy of the arm for the simulated one to collide with. The table itself (below
+    the minimum height) stays. Where the robot was hidden from the scan (the synthetic scenes)
+    nothing is there and nothing is removed; metrics.json ``robot_crop`` counts what was."""
+    robot_crop_radius_m: float = 0.15
+    """The Franka's base is about 0.2 m across; its lower links stay within this of the mount."""
+    robot_crop_min_height_m: float = 0.02
+    """Above the table's TSDF noise: at 1 cm the crop took 8 noise vertices off the ci mesh of
+    cucumber_basket_s0, at 2 cm none on any scanned synthetic scene."""
+    robot_crop_max_height_m: float = 1.5
     joints: dict[str, JointRegion] = field(default_factory=dict)
     """User-supplied joints where known: joint name -> :class:`JointRegion` (the part of an object
     that moves: the spacebar of a keyboard). Empty: every object is one rigid body."""
@@ -172,6 +185,8 @@ class TwinBuildConfig:
     def validate(self) -> None:
         if self.voxel_m <= 0 or self.density <= 0:
             raise ValueError("twin voxel_m and density must be positive")
+        if self.robot_crop_radius_m < 0 or self.robot_crop_min_height_m >= self.robot_crop_max_height_m:
+            raise ValueError("twin robot_crop: needs radius >= 0 and min_height < max_height")
         if self.decomposition not in ("auto", "coacd", "vhacd", "hull"):
             raise ValueError(f"unknown decomposition {self.decomposition!r} (auto, coacd, vhacd, hull)")
         from pwtf.twin.materials import validate
@@ -662,6 +677,41 @@ def split_part_gaussians(means: np.ndarray, b: BuiltObject) -> np.ndarray:
     return d.argmin(0) - 1
 
 
+def robot_crop_mask(points: np.ndarray, plane: Plane, mount, cfg: TwinBuildConfig) -> np.ndarray:
+    """(N,) True for ``points`` (table frame) inside the robot's crop cylinder (see
+    :attr:`TwinBuildConfig.robot_crop`) around the ``mount`` position."""
+    pts = np.asarray(points, float).reshape(-1, 3)
+    if not cfg.robot_crop or len(pts) == 0:
+        return np.zeros(len(pts), bool)
+    h = plane.height(pts)
+    rel = plane.project(pts) - plane.project(np.asarray(mount, float)[None])[0]
+    r = np.linalg.norm(rel, axis=1)
+    return (
+        (r < cfg.robot_crop_radius_m) & (h > cfg.robot_crop_min_height_m) & (h < cfg.robot_crop_max_height_m)
+    )
+
+
+def crop_robot(
+    bg: trimesh.Trimesh, plane: Plane, mount, cfg: TwinBuildConfig
+) -> tuple[trimesh.Trimesh, dict]:
+    """The background mesh without its faces that touch the robot's crop cylinder, and counts."""
+    inside = robot_crop_mask(bg.vertices, plane, mount, cfg)
+    stats = {
+        "enabled": bool(cfg.robot_crop),
+        "mount": [float(x) for x in mount],
+        "radius_m": cfg.robot_crop_radius_m,
+        "height_m": [cfg.robot_crop_min_height_m, cfg.robot_crop_max_height_m],
+        "vertices_removed": int(inside.sum()),
+        "faces_removed": 0,
+    }
+    if not inside.any():
+        return bg, stats
+    drop = inside[bg.faces].any(1)
+    stats["faces_removed"] = int(drop.sum())
+    out = bg.submesh([np.nonzero(~drop)[0]], append=True) if (~drop).any() else trimesh.Trimesh()
+    return out, stats
+
+
 def background_collision(
     bg: trimesh.Trimesh, plane: Plane, object_meshes: list[trimesh.Trimesh], cfg: ReconstructConfig
 ) -> trimesh.Trimesh | None:
@@ -872,7 +922,9 @@ def build_twin(
                 for ch in children
             }
     # Background: patched mesh as visual; a table box plus the parts above the table as collision.
-    bg = seg.background_mesh(cfg.segment)
+    robot = _robot(robot, cfg)
+    mount = np.asarray(robot.base_pose.position, float)
+    bg, stats["robot_crop"] = crop_robot(seg.background_mesh(cfg.segment), seg.plane, mount, cfg)
     bdir = out_dir / "background"
     bdir.mkdir()
     bg.export(bdir / "visual.obj")
@@ -921,7 +973,9 @@ def build_twin(
                     link_gaussian_paths.setdefault(b.name, {})[link] = rel
                     jname = next(j.name for j in b.joints if j.link == link)
                     stats["objects"][b.name]["parts"][jname]["gaussians"] = int(len(sel))
-        sel = torch.as_tensor(np.nonzero(owner == 0)[0])
+        cropped = (owner == 0) & robot_crop_mask(means, seg.plane, mount, cfg)
+        stats["robot_crop"]["gaussians_removed"] = int(cropped.sum())
+        sel = torch.as_tensor(np.nonzero((owner == 0) & ~cropped)[0])
         g = gaussians.select(sel)
         write_ply(
             out_dir / "background" / "gaussians.ply",
@@ -945,7 +999,6 @@ def build_twin(
         )
         for b in built
     ]
-    robot = _robot(robot, cfg)
     twin = Twin(
         scene=scene,
         source="reconstruction",
