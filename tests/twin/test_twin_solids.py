@@ -45,3 +45,48 @@ def test_noisy_open_shell_closes_to_the_true_solid(shape):
     assert out < 0.006
     assert solid.volume == pytest.approx(true.volume, rel=0.05)
     assert np.linalg.norm(solid.centroid - true.center_mass) < 0.002
+
+
+def _heightfield(blocks, step=0.0025, size=(0.3, 0.2)) -> trimesh.Trimesh:
+    """One connected grid mesh (as TSDF fusion makes it): the table at z = 0 with blocks raised."""
+    xs = np.arange(0.45, 0.45 + size[0] + 1e-9, step)
+    ys = np.arange(-size[1] / 2, size[1] / 2 + 1e-9, step)
+    gx, gy = np.meshgrid(xs, ys)
+    z = np.zeros_like(gx)
+    for x0, x1, y0, y1, h in blocks:
+        z[(gx >= x0) & (gx <= x1) & (gy >= y0) & (gy <= y1)] = h
+    ny, nx = gx.shape
+    i, j = np.meshgrid(np.arange(ny - 1), np.arange(nx - 1), indexing="ij")
+    a = (i * nx + j).ravel()
+    faces = np.concatenate([np.stack([a, a + 1, a + nx + 1], 1), np.stack([a, a + nx + 1, a + nx], 1)])
+    return trimesh.Trimesh(np.stack([gx.ravel(), gy.ravel(), z.ravel()], 1), faces, process=False)
+
+
+@pytest.mark.parametrize("on_strip", [True, False])
+def test_a_solid_standing_on_another_object_starts_at_its_top(on_strip):
+    """A charger (4 x 3 cm, 2.4 cm tall) plugged into the top of a power strip (3.5 cm tall): only
+    its part above the strip is seen, and the strip's top under it never is. Its solid used to
+    reach through the strip down to the table (2.4x the volume); it now starts at the height of
+    the scene around its footprint. The same charger standing on the table is unchanged."""
+    from pwtf.segment.stage import Segmentation
+
+    base = 0.035 if on_strip else 0.0
+    charger = (0.58, 0.62, 0.0, 0.03, base + 0.024)
+    blocks = [(0.5, 0.7, -0.03, 0.06, 0.035)] if on_strip else [(0.5, 0.7, 0.07, 0.09, 0.035)]
+    mesh = _heightfield(blocks + [charger])
+    plane = Plane(np.array([0.0, 0.0, 1.0]), 0.0)
+    c = mesh.triangles_center
+    own = (c[:, 0] > 0.578) & (c[:, 0] < 0.622) & (c[:, 1] > -0.002) & (c[:, 1] < 0.032)
+    own &= c[:, 2] > base + 1e-3
+    labels = own.astype(np.int64)
+    seg = Segmentation(mesh, plane, [], [], labels, np.zeros(len(mesh.vertices), np.int64))
+    cfg = R.ReconstructConfig()
+    floor = R.support_height(seg, 0, cfg)
+    assert floor == pytest.approx(base, abs=0.002)
+    surface = mesh.submesh([np.nonzero(own)[0]], append=True)
+    solid = R.solid_from_surface(surface, plane, 0.002, smooth=0, floor=floor)
+    true_volume = 0.04 * 0.03 * 0.024
+    assert solid.volume == pytest.approx(true_volume, rel=0.15)
+    assert solid.centroid[2] == pytest.approx(base + 0.012, abs=0.002)
+    if on_strip:  # the old behaviour: down to the table
+        assert R.solid_from_surface(surface, plane, 0.002, smooth=0).volume > 2 * true_volume
