@@ -83,8 +83,10 @@ def _compare(args, twin_json, state, view, cfg) -> dict:
     over = {}
     for kv in args.compare:
         key, _, value = kv.partition("=")
+        # The value's own spelling decides its type ("30" -> int, "0.3" -> float): a field whose
+        # default is None (solver_iterations) has no type to copy.
         over[key] = (
-            None if value.lower() == "none" else type(getattr(ActionConfig(), key) or 0.0)(float(value))
+            None if value.lower() == "none" else int(value) if value.lstrip("-").isdigit() else float(value)
         )
     settings = {"default": ActionConfig(), "compare": dataclasses.replace(ActionConfig(), **over)}
     pools = {k: make_runner(twin_json, args.workers, a, LayeredRenderer()) for k, a in settings.items()}
