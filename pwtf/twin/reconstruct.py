@@ -301,10 +301,18 @@ def voxel_surface(occ: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def solid_from_surface(
-    surface: trimesh.Trimesh, plane: Plane, voxel: float, smooth: int = 5, floor: float = 0.0
+    surface: trimesh.Trimesh,
+    plane: Plane,
+    voxel: float,
+    smooth: int = 5,
+    floor: float = 0.0,
+    fill: list | tuple = (),
 ) -> Solid:
     """The solid under ``surface`` down to the table plane, by vertical ray parity (see module doc);
-    ``floor`` > 0: down to that height over the plane instead (what the object stands on)."""
+    ``floor`` > 0: down to that height over the plane instead (what the object stands on).
+    ``fill``: (points (N,3) table frame, height) pairs: the columns under the points' footprint
+    (convex hull in the plane) are solid up to that height (the unseen top of a support under an
+    object standing on it: a power strip under its charger)."""
     import open3d as o3d
     import open3d.core as o3c
 
@@ -323,11 +331,30 @@ def solid_from_surface(
     dirs = [np.array([0.0, 0.0, 1.0]), np.array([0.05, 0.02, 1.0]), np.array([-0.03, -0.05, 1.0])]
     odd = sum((_count_up(scene, centres + jitter, d / np.linalg.norm(d)) % 2 == 1).astype(int) for d in dirs)
     occ = (odd >= 2).reshape(shape)
+    for pts, height in fill:
+        occ |= _fill_columns(centres, shape, np.asarray(pts, float) @ Tinv[:3, :3].T + Tinv[:3, 3], height)
     lab, n = ndimage.label(occ)
     if n > 1:
         occ = lab == (np.bincount(lab.ravel())[1:].argmax() + 1)
     occ = ndimage.binary_fill_holes(occ)
     return Solid(occ, lo, voxel, T, solid_mesh(occ, lo, voxel, T, smooth))
+
+
+def _fill_columns(centres: np.ndarray, shape, pts: np.ndarray, height: float) -> np.ndarray:
+    """(shape) bool: voxel centres (plane frame) under ``height`` inside the convex hull of ``pts``'
+    footprint (plane frame)."""
+    from matplotlib.path import Path as MPath
+    from scipy.spatial import ConvexHull, QhullError
+
+    out = np.zeros(len(centres), bool)
+    if len(pts) >= 3:
+        try:
+            hull = MPath(pts[ConvexHull(pts[:, :2]).vertices, :2])
+        except QhullError:
+            return out.reshape(shape)
+        low = centres[:, 2] < height
+        out[low] = hull.contains_points(centres[low, :2])
+    return out.reshape(shape)
 
 
 def solid_mesh(occ: np.ndarray, lo: np.ndarray, voxel: float, T: np.ndarray, smooth: int) -> trimesh.Trimesh:
@@ -812,22 +839,28 @@ def flat_urdf(name: str, rgba) -> str:
 
 
 def support_height(seg, k: int, cfg: ReconstructConfig) -> float:
+    """The floor of object ``k``'s solid (see :func:`support_of`)."""
+    return support_of(seg, k, cfg)[0]
+
+
+def support_of(seg, k: int, cfg: ReconstructConfig) -> tuple[float, int]:
     """How high over the table plane object ``k`` stands (0: on the table). Where the object's
     seen surface stops above ``support_min_height`` (its lowest 1 %), the upward-facing scene faces
     that are not its own within ``support_ring`` of its footprint and within ``support_tolerance``
     of that level are what it stands on (a charger plugged into its power strip: the strip's top,
-    never seen under it); their median height is the floor of its solid."""
+    never seen under it); their median height is the floor of its solid. Returns (floor, the label
+    most of those faces carry: 0 the background, j + 1 object j); (0.0, 0) on the table."""
     from scipy.spatial import cKDTree
 
     mesh = seg.mesh
     own = seg.face_labels == k + 1
     if mesh is None or not own.any() or cfg.support_ring <= 0:
-        return 0.0
+        return 0.0, 0
     centres = np.asarray(mesh.triangles_center)
     h = seg.plane.height(centres)
     bottom = float(np.percentile(h[own], 1))
     if bottom <= cfg.support_min_height:
-        return 0.0
+        return 0.0, 0
     e1, e2 = seg.plane.basis()
     xy = np.stack([centres @ e1, centres @ e2], 1)
     up = np.asarray(mesh.face_normals) @ seg.plane.normal > 0.8
@@ -835,13 +868,15 @@ def support_height(seg, k: int, cfg: ReconstructConfig) -> float:
     level = (h > bottom - cfg.support_tolerance) & (h < bottom + 0.5 * cfg.support_tolerance)
     ring = np.nonzero(~own & up & level & np.all((xy >= lo) & (xy <= hi), 1))[0]
     if len(ring) < 10:
-        return 0.0
+        return 0.0, 0
     d, _ = cKDTree(xy[own]).query(xy[ring], distance_upper_bound=cfg.support_ring)
     ring = ring[np.isfinite(d)]
     if len(ring) < 10:
-        return 0.0
+        return 0.0, 0
     floor = float(np.median(h[ring]))
-    return floor if floor > cfg.support_min_height else 0.0
+    if floor <= cfg.support_min_height:
+        return 0.0, 0
+    return floor, int(np.bincount(seg.face_labels[ring]).argmax())
 
 
 def _flat_object(c, surface: trimesh.Trimesh, plane: Plane, out_dir: Path, cfg: ReconstructConfig):
@@ -881,6 +916,10 @@ def build_twin(
     object_meshes = []
     (out_dir / "objects").mkdir(parents=True, exist_ok=True)
     regions = []
+    supports = [
+        support_of(seg, k, cfg) if cfg.stand_on_support and c.kind != "color" else (0.0, 0)
+        for k, c in enumerate(seg.objects)
+    ]
     for k, c in enumerate(seg.objects):
         t0 = time.perf_counter()
         surface = seg.object_mesh(k)
@@ -896,8 +935,13 @@ def build_twin(
                 "time_s": time.perf_counter() - t0,
             }
             continue
-        floor = support_height(seg, k, cfg) if cfg.stand_on_support else 0.0
-        solid = solid_from_surface(surface, seg.plane, cfg.voxel_m, cfg.smooth_iterations, floor)
+        # Objects standing on this one hid its top under them: solid up to where they stand.
+        fill = [
+            (seg.object_mesh(j).vertices, f) for j, (f, lab) in enumerate(supports) if lab == k + 1 and f > 0
+        ]
+        solid = solid_from_surface(
+            surface, seg.plane, cfg.voxel_m, cfg.smooth_iterations, supports[k][0], fill
+        )
         if solid.volume <= 0 or len(solid.mesh.faces) == 0:
             raise StageError(
                 STAGE,

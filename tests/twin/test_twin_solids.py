@@ -90,3 +90,14 @@ def test_a_solid_standing_on_another_object_starts_at_its_top(on_strip):
     assert solid.centroid[2] == pytest.approx(base + 0.012, abs=0.002)
     if on_strip:  # the old behaviour: down to the table
         assert R.solid_from_surface(surface, plane, 0.002, smooth=0).volume > 2 * true_volume
+        # The strip (object 2) never showed its top under the charger: its solid is filled there.
+        strip = (c[:, 0] > 0.498) & (c[:, 0] < 0.702) & (c[:, 1] > -0.032) & (c[:, 1] < 0.062)
+        strip &= ~own & (c[:, 2] > 1e-3)
+        labels[strip] = 2
+        seg = Segmentation(mesh, plane, [], [], labels, np.zeros(len(mesh.vertices), np.int64))
+        assert R.support_of(seg, 0, cfg) == (pytest.approx(base, abs=0.002), 2)
+        strip_surface = mesh.submesh([np.nonzero(strip)[0]], append=True)
+        strip_volume = 0.2 * 0.09 * 0.035
+        filled = R.solid_from_surface(strip_surface, plane, 0.002, 0, 0.0, [(surface.vertices, floor)])
+        assert filled.volume == pytest.approx(strip_volume, rel=0.04)
+        assert R.solid_from_surface(strip_surface, plane, 0.002, smooth=0).volume < 0.96 * strip_volume
