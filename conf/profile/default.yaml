@@ -17,7 +17,8 @@ splat:
   # numba ~310; bench/results/splat_default_fit.md): 27.5 dB matched, SSIM 0.927, depth 2.6 mm.
   # Training at 320 px instead of 240 (bench/results/splat_levers.md; 45 % of the 240 px fit's
   # held-out error sat on the 10 % of pixels at edges, and 240 px caps a 344 px frame at 31.6 dB):
-  # cucumber_basket_s0 28.84 dB matched / 21.49 raw, SSIM 0.939, depth 3.13 mm, 427 s CPU;
+  # cucumber_basket_s0 28.84 dB matched / 21.49 raw, SSIM 0.939, depth 3.13 mm, chamfer 2.7 mm,
+  # 427 s CPU;
   # water_plant_s0 28.60 / 21.08 dB, SSIM 0.936, depth 2.85 mm, chamfer 2.0 mm, 400 s CPU.
   train_width: 320
   eval_width: 344
