@@ -254,7 +254,10 @@ def execute(tw, state_id: int | None, action, cfg: ActionConfig | None = None, o
     # All joint targets at once (the same numbers the per-step formula gives).
     ks = np.arange(1, total + 1)
     frac = np.minimum(1.0, ks / max(cfg.hold_steps, 1))
-    targets = (q0[None, :] + (q_goal - q0)[None, :] * frac[:, None]).tolist()
+    # Interpolate from the measured joints clipped to the limits: under contact a joint can sit a
+    # few mrad past its limit, and a target there is one a real arm refuses (the score stage does).
+    q_from = np.clip(q0, robot.lower, robot.upper)
+    targets = (q_from[None, :] + (q_goal - q_from)[None, :] * frac[:, None]).tolist()
     if cfg.solver_residual is not None:
         p.setPhysicsEngineParameter(solverResidualThreshold=cfg.solver_residual, physicsClientId=cid)
     if cfg.solver_iterations is not None:

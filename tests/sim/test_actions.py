@@ -143,3 +143,19 @@ def test_actions_run_with_fewer_solver_iterations_and_restore_the_default(cucumb
             assert np.linalg.norm(np.array(r30.objects[name].position) - o.position) < 5e-4, name
     finally:
         tw.close()
+
+
+def test_joint_targets_stay_inside_the_limits_when_a_joint_starts_past_one(tw):
+    """Under contact a joint can sit a few mrad past its limit; the commanded targets (what a real
+    arm is sent, and what the score stage checks) must still lie inside the limits."""
+    from pwtf.sim.robot import ARM
+
+    p.restoreState(tw.state_id, physicsClientId=tw.client)
+    robot = tw.robot
+    j = 5  # panda_joint6, the one seen past its limit (by 2 mrad) in a suite trial
+    p.resetJointState(robot.body, ARM[j], float(robot.upper[j]) + 0.002, physicsClientId=tw.client)
+    assert robot.arm_q()[j] > robot.upper[j]
+    r = execute(tw, None, [0, 0, 0.02, 0, 0, 0, 0])
+    q = np.asarray(r.trajectory)[:, :7]
+    assert np.all(q <= robot.upper + 1e-12) and np.all(q >= robot.lower - 1e-12)
+    p.restoreState(tw.state_id, physicsClientId=tw.client)
