@@ -4,6 +4,7 @@ coloured spill is proposed although the chessboard's grey squares make more colo
 import numpy as np
 import pytest
 import trimesh
+from heightfield_mesh import heightfield_mesh
 
 from pwtf.io import StageError
 from pwtf.segment import SegmentConfig, segment
@@ -13,24 +14,8 @@ STRIP = (0.08, 0.15, -0.04, 0.04, 0.02)  # x0, x1, y0, y1, height: a low block (
 PLUG = (0.15, 0.19, -0.02, 0.02, 0.05)  # a taller block pushed against its side (a charger)
 
 
-def _heightfield(blocks, step=0.0025, size=(0.3, 0.2)) -> trimesh.Trimesh:
-    """One connected grid mesh (as TSDF fusion makes it): the table at z = 0 with the blocks raised
-    out of it, so touching blocks share edges."""
-    xs = np.arange(0.0, size[0] + 1e-9, step)
-    ys = np.arange(-size[1] / 2, size[1] / 2 + 1e-9, step)
-    gx, gy = np.meshgrid(xs, ys)
-    z = np.zeros_like(gx)
-    for x0, x1, y0, y1, h in blocks:
-        z[(gx >= x0) & (gx <= x1) & (gy >= y0) & (gy <= y1)] = h
-    ny, nx = gx.shape
-    verts = np.stack([gx.ravel(), gy.ravel(), z.ravel()], 1)
-    i, j = np.meshgrid(np.arange(ny - 1), np.arange(nx - 1), indexing="ij")
-    a = (i * nx + j).ravel()
-    faces = np.concatenate([np.stack([a, a + 1, a + nx + 1], 1), np.stack([a, a + nx + 1, a + nx], 1)])
-    rgb = np.clip(np.random.default_rng(0).normal(150, 5, (len(verts), 3)), 0, 255)
-    return trimesh.Trimesh(
-        verts, faces, vertex_colors=np.c_[rgb, np.full(len(verts), 255)].astype(np.uint8), process=False
-    )
+def _heightfield(blocks) -> trimesh.Trimesh:
+    return heightfield_mesh(blocks, grey=True)
 
 
 def _inside(v, block, margin=0.004):

@@ -4,6 +4,7 @@ and extent (no smoothing spikes)."""
 import numpy as np
 import pytest
 import trimesh
+from heightfield_mesh import heightfield_mesh
 
 from pwtf.segment.plane import Plane
 from pwtf.twin import reconstruct as R
@@ -47,19 +48,8 @@ def test_noisy_open_shell_closes_to_the_true_solid(shape):
     assert np.linalg.norm(solid.centroid - true.center_mass) < 0.002
 
 
-def _heightfield(blocks, step=0.0025, size=(0.3, 0.2)) -> trimesh.Trimesh:
-    """One connected grid mesh (as TSDF fusion makes it): the table at z = 0 with blocks raised."""
-    xs = np.arange(0.45, 0.45 + size[0] + 1e-9, step)
-    ys = np.arange(-size[1] / 2, size[1] / 2 + 1e-9, step)
-    gx, gy = np.meshgrid(xs, ys)
-    z = np.zeros_like(gx)
-    for x0, x1, y0, y1, h in blocks:
-        z[(gx >= x0) & (gx <= x1) & (gy >= y0) & (gy <= y1)] = h
-    ny, nx = gx.shape
-    i, j = np.meshgrid(np.arange(ny - 1), np.arange(nx - 1), indexing="ij")
-    a = (i * nx + j).ravel()
-    faces = np.concatenate([np.stack([a, a + 1, a + nx + 1], 1), np.stack([a, a + nx + 1, a + nx], 1)])
-    return trimesh.Trimesh(np.stack([gx.ravel(), gy.ravel(), z.ravel()], 1), faces, process=False)
+def _heightfield(blocks) -> trimesh.Trimesh:
+    return heightfield_mesh(blocks, x_start=0.45)
 
 
 @pytest.mark.parametrize("on_strip", [True, False])
