@@ -30,7 +30,7 @@ from pwtf.io import StageError, atomic_path, write_json
 from pwtf.plan.cem import CemConfig, cem
 from pwtf.schemas import Episode, PlanStep, Twin, World
 from pwtf.sim.actions import ACTION_SCALE, ActionConfig, RolloutResult, execute
-from pwtf.sim.pool import RenderFn, make_runner, save_state_file
+from pwtf.sim.pool import RenderFn, compress_state_files, make_runner, save_state_file
 from pwtf.sim.render import tiny_render
 from pwtf.synth.world import TIME_STEP
 from pwtf.tasks.state import Contact, ObjectState, RobotState, SceneState, capture
@@ -712,6 +712,9 @@ def run_episode(
             video_name = rec.write_video()
         finally:
             tw.close()
+    # The runners are closed: nothing reads the states while planning any more. Gzipped they take
+    # about a fifth (the score stage reads them through pwtf.sim.pool.restore_state_file).
+    compress_state_files(states_dir)
     usage = {k: float(v) for k, v in critic.usage().items()}
     media = {"prompts": "prompts"} if rec.prompt_dir.is_dir() else {}
     if video_name:

@@ -43,6 +43,7 @@ from pwtf import schemas
 from pwtf.io import StageError, read_json
 from pwtf.schemas import Episode, Twin, World
 from pwtf.score.fidelity import mean_or_none, object_ious, psnr, render_rgb_seg
+from pwtf.sim.pool import restore_state_file, state_file_exists
 
 STAGE = "score"
 N_ARM = 7
@@ -755,7 +756,6 @@ def _goal_objects(world: World) -> list[str]:
 def _twin_states(tw, inp: Inputs, source: str, state_files: list[Path], cfg: ScoreConfig) -> list:
     """The twin's state (ground-truth names) after each plan step, without the ground-truth world."""
     from pwtf.plan.mpc import rename_state
-    from pwtf.synth import world as W
     from pwtf.tasks.state import capture
 
     out = []
@@ -764,7 +764,7 @@ def _twin_states(tw, inp: Inputs, source: str, state_files: list[Path], cfg: Sco
         p.restoreState(stateId=tw.state_id, physicsClientId=tw.client)
     for i, s in enumerate(inp.episode.steps):
         if source == "states":
-            W.restore_state_file(tw.lw, state_files[i])  # with the break-away joints saved beside it
+            restore_state_file(tw.lw, state_files[i])  # with the break-away joints saved beside it
             p.performCollisionDetection(physicsClientId=tw.client)
         else:
             for r in np.flatnonzero(inp.plan_step == s.index):
@@ -805,9 +805,9 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
         state_files = [inp.episode_dir / "states" / f"state_{s.index + 1:03d}.bullet" for s in ep.steps]
         source = cfg.twin_source
         if source == "auto":
-            source = "states" if state_files and all(f.is_file() for f in state_files) else "replay"
+            source = "states" if state_files and all(map(state_file_exists, state_files)) else "replay"
         if source == "states":
-            missing = [str(f) for f in state_files if not f.is_file()]
+            missing = [str(f) for f in state_files if not state_file_exists(f)]
             if missing:
                 raise StageError(
                     STAGE,
@@ -900,7 +900,7 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
                 if last and cfg.settle_steps > 0 and len(rows):
                     gt_replay.hold(gt_targets[rows[-1]], k, cfg.settle_steps)
                 if source == "states":
-                    W.restore_state_file(tw.lw, state_files[run_steps.index(k)])
+                    restore_state_file(tw.lw, state_files[run_steps.index(k)])
                     p.performCollisionDetection(physicsClientId=tw.client)
                 t_sim += time.perf_counter() - t1
                 gt_state = capture(lw)

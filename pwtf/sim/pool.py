@@ -12,8 +12,11 @@ on identically loaded twins, so they give identical results (tested).
 
 from __future__ import annotations
 
+import gzip
 import multiprocessing as mp
 import os
+import shutil
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -271,6 +274,51 @@ def save_state_file(tw, path) -> Path:
     p.saveBullet(str(tmp), physicsClientId=tw.client)
     os.replace(tmp, path)
     return path
+
+
+def gz_path(state_file) -> Path:
+    """Where :func:`compress_state_files` puts a ``.bullet`` state: beside it, ``.bullet.gz``."""
+    state_file = Path(state_file)
+    return state_file.with_name(state_file.name + ".gz")
+
+
+def state_file_exists(state_file) -> bool:
+    """Whether a saved ``.bullet`` state is there, as written or gzipped (:func:`compress_state_files`)."""
+    return Path(state_file).is_file() or gz_path(state_file).is_file()
+
+
+def compress_state_files(states_dir) -> int:
+    """Gzip every ``*.bullet`` state in ``states_dir`` in place: about 5x smaller (a 30-step
+    episode's states would otherwise pass the ~50 MB an episode folder may take). The joints files
+    beside them stay as they are. Per file: a temp file, a rename, then the original removed.
+    Returns the number of files compressed."""
+    n = 0
+    for f in sorted(Path(states_dir).glob("*.bullet")):
+        out = gz_path(f)
+        tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+        with open(f, "rb") as src, gzip.open(tmp, "wb", compresslevel=6) as dst:
+            shutil.copyfileobj(src, dst)
+        os.replace(tmp, out)
+        f.unlink()
+        n += 1
+    return n
+
+
+def restore_state_file(tw, state_file) -> None:
+    """:func:`pwtf.synth.world.restore_state_file` (the state and the break-away joints saved beside
+    it) for a state as written or gzipped by :func:`compress_state_files` (read through a
+    temporary file: pybullet restores only from a path)."""
+    state_file = Path(state_file)
+    lw = getattr(tw, "lw", tw)
+    if state_file.is_file() or not gz_path(state_file).is_file():
+        W.restore_state_file(lw, state_file)
+        return
+    with tempfile.TemporaryDirectory(prefix="pwtf-state-") as tmp:
+        plain = Path(tmp) / state_file.name
+        with gzip.open(gz_path(state_file), "rb") as src:
+            plain.write_bytes(src.read())
+        p.restoreState(fileName=str(plain), physicsClientId=lw.client)
+    W.load_joint_states(lw, state_file)  # the joints file beside the original path
 
 
 def results_equal(a: Sequence[RolloutResult], b: Sequence[RolloutResult]) -> bool:

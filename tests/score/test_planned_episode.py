@@ -38,7 +38,12 @@ def test_short_planned_episode_is_scored(spacebar_twin, tmp_path):
     assert m["success"] is False and m["reason"].startswith("criterion_not_met")
     assert m["method"] == "pwtf" and m["critic"] == "oracle"
     assert json.loads((tmp_path / "score" / "metrics.json").read_text())["success"] is False
-    # The twin side restores the planner's own saved states: its progress is the planner's.
+    # The planner's states are kept gzipped (a 30-step episode must stay near 50 MB) ...
+    states = tmp_path / "ep" / "states"
+    assert sorted(f.name for f in states.glob("*.bullet.gz")) == [f"state_00{k}.bullet.gz" for k in range(3)]
+    assert not list(states.glob("*.bullet"))
+    # ... and the twin side restores them: its progress is the planner's.
+    assert m["twin_source"] == "states"
     planned = [
         a["progress_in_twin"] for a in json.loads((tmp_path / "ep" / "actions.json").read_text())["actions"]
     ]
