@@ -96,14 +96,50 @@ def keyframe_point(pixel, cameras, renderer: MeshRenderer, name: str, path=None)
     return c2w[:3, 3] + t * d
 
 
+FOOTPRINT_Z_MARGIN = 0.01
+"""A click at most this far (m) below or above a candidate's height range still counts as inside it."""
+
+
+def inside_footprint(point, vertices: np.ndarray, z_margin: float = FOOTPRINT_Z_MARGIN) -> bool:
+    """Whether ``point`` lies over the convex hull of ``vertices`` seen from above (table frame)
+    and within their height range (+- ``z_margin``): a click inside a basket or a bowl, whose
+    mesh has walls but little floor, is on the object though no vertex is near it."""
+    point = np.asarray(point, float)
+    z = vertices[:, 2]
+    if not (z.min() - z_margin <= point[2] <= z.max() + z_margin) or len(vertices) < 3:
+        return False
+    from scipy.spatial import Delaunay, QhullError
+
+    try:
+        return bool(Delaunay(vertices[:, :2]).find_simplex(point[:2]) >= 0)
+    except (QhullError, ValueError):  # a degenerate (collinear) footprint
+        return False
+
+
+NEAR_VERTEX = 0.015
+"""A candidate with a vertex this close (m) to a click is named by the nearest vertex alone."""
+
+
 def nearest_candidate(point, candidates: list[Candidate], vertices: np.ndarray) -> tuple[int, float]:
-    """(index, distance) of the candidate with a vertex nearest ``point``; (-1, inf) if none."""
-    best, best_d = -1, np.inf
-    for c in candidates:
-        d = float(np.linalg.norm(vertices[c.vertices] - np.asarray(point, float), axis=1).min())
-        if d < best_d:
-            best, best_d = c.index, d
-    return best, best_d
+    """(index, distance) of the candidate ``point`` names; (-1, inf) if there are none.
+
+    The candidate with the vertex nearest the point, at that distance, when that vertex is within
+    :data:`NEAR_VERTEX`; otherwise a candidate whose footprint holds the point
+    (:func:`inside_footprint`: a click in the middle of a basket) at distance 0, the one with the
+    nearest vertex first when several do; otherwise the nearest vertex's candidate again."""
+    point = np.asarray(point, float)
+    dists = [float(np.linalg.norm(vertices[c.vertices] - point, axis=1).min()) for c in candidates]
+    if not candidates:
+        return -1, np.inf
+    order = np.argsort(dists, kind="stable")
+    nearest = int(order[0])
+    if dists[nearest] > NEAR_VERTEX:
+        for i in order:
+            c = candidates[int(i)]
+            in_box = (c.bounds[0, :2] <= point[:2]).all() and (point[:2] <= c.bounds[1, :2]).all()
+            if in_box and inside_footprint(point, vertices[c.vertices]):
+                return c.index, 0.0
+    return candidates[nearest].index, dists[nearest]
 
 
 def assign_names(
