@@ -43,6 +43,10 @@ def describe(how: dict) -> str:
         return f"critic {how.get('critic', '')} pick"
     if how.get("how") == "point":
         text = f"configured click, {100 * how.get('distance_m', 0.0):.1f} cm off"
+        if how.get("grown"):
+            text += f", grown from it ({how['grown'].get('faces', 0)} faces)"
+        if how.get("enclosed"):
+            text += f", inside its footprint (floor added: {how['enclosed'].get('floor_faces', 0)} faces)"
         return text + (" — critic declined" if how.get("critic_declined") else "")
     return str(how.get("how", "?"))
 

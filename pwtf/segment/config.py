@@ -38,7 +38,24 @@ class SegmentConfig:
     """When nothing is named (the paper's "press spacebar": only the robot moves) the whole mesh
     stays background; False makes that an error."""
     point_max_distance: float = 0.05
-    """A named point farther than this from every candidate means the object was not found."""
+    """A named point farther than this from every candidate means the object was not found
+    (unless ``point_grow`` grows a candidate from it)."""
+    point_grow: bool = True
+    """When no candidate lies within ``point_max_distance`` of a name's point / click, grow one from
+    it (:func:`pwtf.segment.proposals.grow_from_point`): the mesh above the table connected to the
+    nearest above-table vertex within that distance, not in another candidate, within
+    ``point_grow_radius`` of the point. Measured on ci cucumber_basket_s1: the cucumber was proposed
+    and tracked, but a stray piece of the basket's label touched it, the two labels were merged
+    and only the merged label's largest part (the basket) was kept. The click on bare table
+    (nothing above it within ``point_max_distance``) stays an error. A candidate a click names by
+    its footprint (:func:`pwtf.segment.naming.nearest_candidate`) is extended by its floor
+    (:func:`pwtf.segment.proposals.add_floor`). Measured on default cucumber_basket_s0 (at
+    879208f): the basket's floor joined the table through a gap at a wall's foot, the local table
+    surface was fitted onto it, and the basket candidate (its walls) lay 6.8 cm from the click in
+    its middle; named by its footprint, the walls alone gave the twin's basket F@5mm 0.78, IoU
+    0.43, settling 258 mm; with the floor 0.94, 0.56, 0.06 mm. False: neither."""
+    point_grow_radius: float = 0.2
+    """The grown candidate keeps to this distance (m) of the point: a bound on its size."""
 
     # ------------------------------------------------------------------ orbit of renders
     views: int = 60
@@ -174,3 +191,5 @@ class SegmentConfig:
             raise ValueError(f"segment.vote_fraction must be in (0, 1], got {self.vote_fraction}")
         if self.min_height <= 0:
             raise ValueError("segment.min_height must be positive")
+        if self.point_grow_radius <= 0:
+            raise ValueError(f"segment.point_grow_radius must be positive, got {self.point_grow_radius}")

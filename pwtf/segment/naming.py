@@ -151,10 +151,13 @@ def assign_names(
     cfg: SegmentConfig,
     points: dict[str, np.ndarray],
     path=None,
+    notes: dict[str, str] | None = None,
 ) -> dict[str, dict]:
     """name -> {candidate, how, detail}; sets ``name``/``role`` on the chosen candidates.
 
-    A name that cannot be matched is an error that names it."""
+    A name that cannot be matched is an error that names it (``notes``: name -> why no candidate
+    could be grown from its point, appended to that error)."""
+    notes = notes or {}
     out: dict[str, dict] = {}
     crops = None
     for name, role in names:
@@ -179,7 +182,8 @@ def assign_names(
                     STAGE,
                     f"object '{name}' was not found: no segmented candidate within "
                     f"{cfg.point_max_distance * 100:.0f} cm of its point {np.round(points[name], 3).tolist()}"
-                    + (f" (nearest {dist * 100:.1f} cm)" if idx >= 0 else " (no candidates at all)"),
+                    + (f" (nearest {dist * 100:.1f} cm)" if idx >= 0 else " (no candidates at all)")
+                    + (f"; {notes[name]}" if name in notes else ""),
                     path,
                     "check the point / click, or lower segment.min_height for flat objects",
                 )

@@ -17,6 +17,9 @@ through per-pixel face ids) with components that run without a GPU:
    parts of one colour: colour is a property of the vertices, so no view is needed, and the
    chessboard's black and white squares do not swallow a spill into one track. A region that
    stands above the table around it (a low flat top) is no spill: it joins the object it borders.
+6. :func:`grow_from_point` (called by the stage only for a name whose click no candidate lies
+   near): a candidate grown over the mesh above the table from the click, bounded in size;
+   :func:`add_floor` (for a candidate a click names by its footprint): its floor, taken for table.
 """
 
 from __future__ import annotations
@@ -582,3 +585,135 @@ def split_candidate(
             )
         )
     return parts
+
+
+def grow_from_point(
+    point, info: MeshInfo, candidates: list[Candidate], renders: list[Render], cfg: SegmentConfig
+) -> tuple[Candidate | None, dict]:
+    """A candidate grown from a click that no candidate lies near: (candidate or None, detail).
+
+    The seed is the vertex nearest ``point`` within ``point_max_distance`` that stands above the
+    table (``min_height``, raised on a noisy table) and belongs to no candidate; the candidate is
+    the mesh around it above ``grow_height`` (edge-connected, not in another candidate, within
+    ``point_grow_radius`` of ``point``), its largest face-connected part, kept when it passes the
+    size filters of :func:`clean_labels`. ``detail`` says what grew it, or why nothing was grown
+    (the click lands on bare table, or what grew is too small); its candidate has kind 'grown'
+    and index -1."""
+    mesh = info.mesh
+    v = np.asarray(mesh.vertices)
+    p = np.asarray(point, float)
+    d = np.linalg.norm(v - p, axis=1)
+    taken = np.zeros(len(v), bool)
+    for c in candidates:
+        taken[c.vertices] = True
+    detail: dict = {
+        "from": "click",
+        "min_height_m": float(info.min_height),
+        "grow_height_m": float(info.grow_height),
+        "radius_m": float(cfg.point_grow_radius),
+    }
+    seeds = np.nonzero((d <= cfg.point_max_distance) & (info.vertex_height > info.min_height) & ~taken)[0]
+    if not len(seeds):
+        detail["failed"] = (
+            f"nothing above the table within {cfg.point_max_distance * 100:.0f} cm of it to grow one "
+            "from (the click lands on bare table)"
+        )
+        return None, detail
+    seed = int(seeds[d[seeds].argmin()])
+    detail["seed_distance_m"] = float(d[seed])
+    allowed = (info.vertex_height > info.grow_height) & ~taken & (d <= cfg.point_grow_radius)
+    e = np.asarray(mesh.edges_unique)
+    e = e[allowed[e[:, 0]] & allowed[e[:, 1]]]
+    g = sparse.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(len(v), len(v)))
+    _, comp = sparse.csgraph.connected_components(g, directed=False)
+    region = allowed & (comp == comp[seed])
+    faces_taken = np.zeros(len(info.faces), bool)
+    for c in candidates:
+        faces_taken[c.faces] = True
+    sel = (region[info.faces].sum(1) >= 2) & ~faces_taken
+    faces = np.nonzero(sel)[0]
+    if len(faces):
+        adj, keep = _face_graph(mesh, sel)
+        adj = adj[keep]
+        remap = -np.ones(len(sel), np.int64)
+        remap[faces] = np.arange(len(faces))
+        fg = sparse.coo_matrix(
+            (np.ones(len(adj)), (remap[adj[:, 0]], remap[adj[:, 1]])), shape=(len(faces), len(faces))
+        )
+        _, fcomp = sparse.csgraph.connected_components(fg, directed=False)
+        faces = faces[fcomp == np.bincount(fcomp).argmax()]
+    verts = np.unique(info.faces[faces]) if len(faces) else np.zeros(0, np.int64)
+    extent = float(np.ptp(v[verts], axis=0).max()) if len(verts) else 0.0
+    detail.update(faces=int(len(faces)), extent_m=extent)
+    if len(faces) < cfg.min_candidate_faces or extent < cfg.min_candidate_size:
+        detail["failed"] = (
+            f"what grows from it above the table is too small ({len(faces)} faces, {extent * 100:.1f} cm; "
+            f"segment.min_candidate_faces {cfg.min_candidate_faces}, min_candidate_size "
+            f"{cfg.min_candidate_size * 100:.1f} cm)"
+        )
+        return None, detail
+    detail["reached_radius"] = bool(d[verts].max() > 0.95 * cfg.point_grow_radius)
+    areas = np.asarray(mesh.area_faces)[faces]
+    centroid = (mesh.triangles_center[faces] * areas[:, None]).sum(0) / max(areas.sum(), 1e-12)
+    pts = v[verts]
+    best_view = -1
+    if renders:
+        mine = np.zeros(len(info.faces) + 1, bool)
+        mine[faces + 1] = True
+        best_view = int(np.argmax([mine[r.face.ravel() + 1].sum() for r in renders]))
+    cand = Candidate(
+        -1, "grown", faces, verts, centroid, np.stack([pts.min(0), pts.max(0)]), float(areas.sum()), best_view
+    )
+    return cand, detail
+
+
+def add_floor(cand: Candidate, info: MeshInfo, candidates: list[Candidate], cfg: SegmentConfig) -> int:
+    """Extend ``cand`` in place by its floor; returns how many faces were added.
+
+    For a candidate a click names by its footprint (a basket clicked in its middle,
+    :func:`pwtf.segment.naming.nearest_candidate`): its floor was taken for table where the TSDF
+    joined it to the table through a gap at a wall's foot (the local table surface was fitted onto
+    it), so the candidate is its walls. The floor: the faces inside the convex hull of its vertices
+    in the table plane standing more than ``min_height`` above the fitted plane itself, in no
+    other candidate, face-connected to it."""
+    from scipy.spatial import Delaunay, QhullError
+
+    mesh = info.mesh
+    plane = info.table.plane
+    v = np.asarray(mesh.vertices)
+    e1, e2 = plane.basis()
+    pts = v[cand.vertices]
+    try:
+        tri = Delaunay(np.stack([pts @ e1, pts @ e2], 1))
+    except (QhullError, ValueError):
+        return 0
+    centres = mesh.triangles_center
+    inside = tri.find_simplex(np.stack([centres @ e1, centres @ e2], 1)) >= 0
+    taken = np.zeros(len(info.faces), bool)
+    for c in candidates:
+        taken[c.faces] = True
+    floor = inside & ~taken & (plane.height(v)[info.faces].min(1) > info.min_height)
+    if not floor.any():
+        return 0
+    mine = floor.copy()
+    mine[cand.faces] = True
+    adj, keep = _face_graph(mesh, mine)
+    adj = adj[keep]
+    idx = np.nonzero(mine)[0]
+    remap = -np.ones(len(mine), np.int64)
+    remap[idx] = np.arange(len(idx))
+    g = sparse.coo_matrix(
+        (np.ones(len(adj)), (remap[adj[:, 0]], remap[adj[:, 1]])), shape=(len(idx), len(idx))
+    )
+    _, comp = sparse.csgraph.connected_components(g, directed=False)
+    joined = np.isin(comp, np.unique(comp[remap[cand.faces]]))
+    added = idx[joined & floor[idx]]
+    if len(added):
+        faces = np.union1d(cand.faces, added)
+        verts = np.unique(info.faces[faces])
+        areas = np.asarray(mesh.area_faces)[faces]
+        cand.faces, cand.vertices = faces, verts
+        cand.centroid = (centres[faces] * areas[:, None]).sum(0) / max(areas.sum(), 1e-12)
+        cand.bounds = np.stack([v[verts].min(0), v[verts].max(0)])
+        cand.area = float(areas.sum())
+    return int(len(added))

@@ -199,7 +199,8 @@ def find_candidates(
     path=None,
     proposers: list[proposals.MaskProposer] | None = None,
 ):
-    """Table plane, object candidates (unnamed), the orbit renders, the renderer and timings.
+    """Table plane, object candidates (unnamed), the orbit renders, the renderer, timings and the
+    :class:`~pwtf.segment.proposals.MeshInfo` (heights over the table).
 
     ``proposers`` make the 2-D masks of each view (default :func:`default_proposers`); a 2-D
     segmenter (SAM2-like) is one more proposer whose masks have kind ``'object'``."""
@@ -229,7 +230,7 @@ def find_candidates(
         flabels, kinds = proposals.color_regions(flabels, kinds, info, cfg)
     candidates = proposals.candidates_from_labels(flabels, info, kinds, renders, cfg)
     t["proposals_s"] = time.perf_counter() - t0
-    return plane, candidates, renders, renderer, t
+    return plane, candidates, renders, renderer, t, info
 
 
 def segment(
@@ -249,7 +250,7 @@ def segment(
     except ValueError as exc:
         raise StageError(STAGE, str(exc), None, "fix the segment config") from exc
     check_mesh(mesh, path)
-    plane, candidates, renders, renderer, t = find_candidates(mesh, cfg, path, proposers)
+    plane, candidates, renders, renderer, t, info = find_candidates(mesh, cfg, path, proposers)
     t0 = time.perf_counter()
     movable, targets = naming.object_names(
         instruction, critic, front_image(renderer, renders, cameras, cfg), cfg
@@ -267,9 +268,23 @@ def segment(
     for name, px in cfg.pixels.items():
         points[name] = naming.keyframe_point(px, cameras, renderer, name, path)
     names = [(n, "movable") for n in movable] + [(n, "target") for n in targets]
+    grown, not_grown = grow_unmatched([n for n, _ in names], candidates, points, info, renders, cfg)
     if cfg.split_touching:
         candidates = split_shared(candidates, [n for n, _ in names], points, mesh, cfg)
-    how = naming.assign_names(names, candidates, renders, mesh.vertices, critic, cfg, points, path)
+    how = naming.assign_names(
+        names,
+        candidates,
+        renders,
+        mesh.vertices,
+        critic,
+        cfg,
+        points,
+        path,
+        notes={n: d["failed"] for n, d in not_grown.items()},
+    )
+    for name, g in grown.items():
+        if name in how and how[name].get("how") == "point":
+            how[name][g["how"]] = g["detail"]
     t["naming_s"] = time.perf_counter() - t0
     objects = [candidates[how[n]["candidate"]] for n, _ in names]
     out_f = np.zeros(len(mesh.faces), np.int64)
@@ -279,6 +294,64 @@ def segment(
     for k, c in enumerate(objects):
         out_v[c.vertices] = k + 1
     return Segmentation(mesh, plane, candidates, objects, out_f, out_v, renders, how, t)
+
+
+def grow_unmatched(
+    names: list[str],
+    candidates: list[Candidate],
+    points: dict,
+    info: MeshInfo,
+    renders: list[Render],
+    cfg: SegmentConfig,
+) -> tuple[dict[str, dict], dict[str, dict]]:
+    """For each of ``names`` with a point / click, when ``cfg.point_grow``:
+
+    * no candidate names it within ``point_max_distance`` (:func:`naming.nearest_candidate`):
+      grow one from it (:func:`proposals.grow_from_point`) and append it to ``candidates``;
+    * a candidate names it by its footprint (no vertex within ``naming.NEAR_VERTEX``, the click
+      inside it: a basket clicked in its middle): extend it by its floor (:func:`proposals.add_floor`).
+
+    ``candidates`` change in place. Returns (name -> {candidate, how: 'grown' | 'enclosed',
+    detail}, name -> why nothing was grown)."""
+    grown: dict[str, dict] = {}
+    not_grown: dict[str, dict] = {}
+    if not cfg.point_grow:
+        return grown, not_grown
+    v = info.mesh.vertices
+    for name in names:
+        if name not in points:
+            continue
+        p = np.asarray(points[name], float)
+        idx, dist = naming.nearest_candidate(p, candidates, v)
+        if idx >= 0 and dist <= cfg.point_max_distance:
+            cand = candidates[idx]
+            vertex = float(np.linalg.norm(v[cand.vertices] - p, axis=1).min())
+            if dist == 0.0 and vertex > naming.NEAR_VERTEX:  # named by its footprint
+                n = proposals.add_floor(cand, info, candidates, cfg)
+                detail = {"from": "footprint", "nearest_vertex_m": vertex, "floor_faces": n}
+                grown[name] = {"candidate": idx, "how": "enclosed", "detail": detail}
+                if n:
+                    warnings.warn(
+                        f"segment: the click of '{name}' lies inside candidate {idx}, {vertex * 100:.1f} cm "
+                        f"from its nearest vertex; its floor added ({n} faces)",
+                        stacklevel=2,
+                    )
+            continue
+        nearest = f" (nearest {dist * 100:.1f} cm)" if idx >= 0 else ""
+        cand, detail = proposals.grow_from_point(p, info, candidates, renders, cfg)
+        detail["nearest_candidate_m"] = float(dist) if idx >= 0 else None
+        if cand is None:
+            not_grown[name] = detail
+            continue
+        cand.index = len(candidates)
+        candidates.append(cand)
+        grown[name] = {"candidate": cand.index, "how": "grown", "detail": detail}
+        warnings.warn(
+            f"segment: no candidate near the click of '{name}'{nearest}; grew one from it "
+            f"({detail['faces']} faces, {detail['extent_m'] * 100:.1f} cm)",
+            stacklevel=2,
+        )
+    return grown, not_grown
 
 
 def split_shared(
