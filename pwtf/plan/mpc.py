@@ -143,6 +143,58 @@ def role_name_map(world: World, twin: Twin) -> dict[str, str]:
     return out
 
 
+def goal_names(goal, world: World) -> tuple[list[str], list[str]]:
+    """(object names, 'object/joint' names) the goal specification refers to: every string in it
+    (at any depth) that names one of ``world``'s objects, or one of their joints as
+    ``<object>/<joint>`` (what the task reads from the state)."""
+    objects = {o.name: {j.name for j in o.joints} for o in world.objects}
+    found_o: list[str] = []
+    found_j: list[str] = []
+
+    def walk(x) -> None:
+        if isinstance(x, str):
+            obj, _, joint = x.partition("/")
+            if not joint and x in objects and x not in found_o:
+                found_o.append(x)
+            elif joint and joint in objects.get(obj, ()) and x not in found_j:
+                found_j.append(x)
+        elif isinstance(x, Mapping):
+            for v in x.values():
+                walk(v)
+        elif isinstance(x, (list, tuple)):
+            for v in x:
+                walk(v)
+
+    walk(goal)
+    return found_o, found_j
+
+
+def check_goal_names(world: World, twin: Twin, names: Mapping[str, str], twin_json=None) -> None:
+    """StageError (stage ``plan``, the twin's file, what to fix) when the task's goal names an
+    object, a part or a joint that the twin lacks under the name map ``names`` (twin name -> goal
+    name, :func:`role_name_map`): the task's progress would read it from the twin's state."""
+    objects, joints = goal_names(world.goal, world)
+    present = set(names.values())
+    missing = [n for n in objects if n not in present]
+    back = {g: t for t, g in names.items()}
+    twin_joints = {o.name: {j.name for j in o.joints} for o in twin.objects}
+    for key in joints:
+        obj, _, joint = key.partition("/")
+        if obj in present and joint not in twin_joints.get(back[obj], ()):
+            missing.append(key)
+    if missing:
+        raise StageError(
+            "plan",
+            f"the task's goal ({world.task}) names {missing}, which the twin lacks (it has "
+            f"{sorted(o.name for o in twin.objects)})",
+            twin_json,
+            "name them in the twin: an object in segment.movable / segment.targets, a part of one "
+            "in twin.build.parts (e.g. a xylophone's bars; conf/objects/<scene>.yaml, "
+            "`python -m pwtf.segment.scene_objects`), a joint in twin.build.joints; then re-run the "
+            "twin stage",
+        )
+
+
 AXIS_MIN_ELONGATION = 1.15
 """A reconstructed object gets a long axis (:func:`object_axes`) only when its footprint is at
 least this much longer than wide (square root of the ratio of its second moments): rounder
@@ -793,6 +845,7 @@ def plan(
     twin = schemas.load(twin_json, Twin, stage="plan")
     task = get_task(world.task)
     names = role_name_map(world, twin)
+    check_goal_names(world, twin, names, twin_json)
     axes = object_axes(twin, twin_json)
     critic = make_critic(critic_cfg, score_fn=oracle_score_fn(task, world.goal, names, axes))
     if hasattr(critic, "set_stages"):  # the oracle's subtasks: the task's progress stages

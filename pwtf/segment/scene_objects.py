@@ -3,7 +3,9 @@
 Each file names the task's objects (``segment.movable``, ``segment.targets``; the task roles,
 one table per task below), says which of them stay put (``twin.build.static``), which parts of
 them move on a joint (``twin.build.joints``: a click on the part, its size, travel and spring; the
-twin cuts it out as a jointed link), what the movable
+twin cuts it out as a jointed link), which named parts of a static object are bodies of their own
+(``twin.build.parts``: the bars of a xylophone, a click, size and thickness each; the twin cuts
+each out as a static body of that name, so contacts are per bar), what the movable
 ones are made of (``twin.build.materials`` and ``twin.gt.materials``: their masses are volume x
 that material's density, :mod:`pwtf.twin.materials`) and gives one
 **click** per object (``segment.points``: a 3-D point in the table frame on or near it), which
@@ -23,14 +25,19 @@ conf/profile makes (``segment.layouts``, keyed ``board<scene.board.square_m>_sca
 and ``segment.points`` / ``twin.build.joints.*.point`` are interpolations that pick the entry of
 the composed config's boards (``segment.layout``). A profile or override with a board no entry
 was written for fails at composition, naming the missing key: regenerate with this tool.
+Parts (``twin.build.parts.<name>``) take their click and direction (``point``, ``yaw_deg``) from
+``segment.layouts.<key>.parts.<name>`` the same way; their size and thickness, which no layout
+changes, are written once (what a user measures on the object; here read from the generated one).
 
     python -m pwtf.segment.scene_objects [conf_dir [scene ...]]   # regenerate conf/objects/*.yaml
 """
 
 from __future__ import annotations
 
+import math
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import yaml
@@ -81,6 +88,12 @@ TASK_JOINTS: dict[str, dict[str, dict]] = {
     },
 }
 
+# task -> (the static object, a function world -> [(part name, its top centre, the yaw of its
+# length in degrees, [length, width], thickness)]): the named parts of a static target that are
+# bodies of their own in the twin (pwtf.twin.reconstruct.PartRegion), named as the task's goal
+# names them (the ground truth's separate bodies). A user clicks each part and measures it.
+TASK_PARTS: dict[str, tuple[str, Callable]] = {}
+
 HEADER = """# @package _global_
 # What the user says about {scene}'s objects (pwtf/segment/scene_objects.py): the task's
 # objects by name, which stay put, what they are made of, which parts move on a joint, and one
@@ -88,6 +101,12 @@ HEADER = """# @package _global_
 # naming critic declines. Written from the synthetic layouts by
 # `python -m pwtf.segment.scene_objects` (a stand-in for a user's clicks): one set per layout
 # (segment.layouts; the chessboard's squares move the layout), picked by the composed boards.
+"""
+
+PARTS_COMMENT = """# twin.build.parts: {parts}, each a body of its own cut out of the {obj}:
+# a click on each and the direction of its length per layout (segment.layouts.*.parts), and its
+# size ([length, width]) and thickness as a user measures them on the {obj} (here written from
+# the generated {obj}'s bars, like the clicks).
 """
 
 LAYOUT = "board${scene.board.square_m}_scan${scan.board_square_m}"
@@ -149,9 +168,12 @@ def layout_clicks(task: str, seed: int, distractors: int = 0, board_square_m: fl
         generate_world(cfg, Path(td))
         points = oracle_points(Path(td) / "world.json")
         joints = _joint_clicks(task, Path(td) / "world.json")
+        parts = part_specs(task, Path(td) / "world.json")
     out: dict = {"points": {n: [round(float(x), 4) for x in points[n]] for n in movable + targets}}
     if joints:
         out["joints"] = {name: j["point"] for name, j in joints.items()}
+    if parts:
+        out["parts"] = parts
     return out
 
 
@@ -165,6 +187,18 @@ def scene_objects(task: str, seed: int, distractors: int = 0, boards: dict[str, 
         if square not in cache:
             cache[square] = layout_clicks(task, seed, distractors, square)
         layouts[key] = cache[square]
+    parts = _parts_config(task, layouts) if task in TASK_PARTS else {}
+    if parts:  # the measured sizes are written once, under twin.build.parts
+        layouts = {
+            key: {
+                **layout,
+                "parts": {
+                    n: {k: v for k, v in spec.items() if k in ("point", "yaw_deg")}
+                    for n, spec in layout["parts"].items()
+                },
+            }
+            for key, layout in layouts.items()
+        }
     seg = {
         "movable": movable,
         "targets": targets,
@@ -185,11 +219,75 @@ def scene_objects(task: str, seed: int, distractors: int = 0, boards: dict[str, 
             j = {"object": spec["object"], "link": spec["link"], "point": PICK[:-1] + f".joints.{name}}}"}
             j.update({k: v for k, v in spec.items() if k not in j})
             build["joints"][name] = j
+    if parts:
+        build["parts"] = parts
     if build:
         out["twin"] = {"build": build}
     if materials:  # the ground-truth twin guesses masses the same way
         out["twin"]["gt"] = {"materials": dict(materials)}
     return out
+
+
+def _parts_config(task: str, layouts: dict) -> dict:
+    """``twin.build.parts`` of ``task``: per part its object, the interpolations of its click and
+    direction (``segment.layouts.<key>.parts.<name>``) and its measured size and thickness, which
+    must be the same in every layout (they move out of the layout entries)."""
+    obj = TASK_PARTS[task][0]
+    out: dict = {}
+    for key, layout in layouts.items():
+        for name, spec in layout.get("parts", {}).items():
+            measured = {"size": spec["size"], "thickness": spec["thickness"]}
+            if name in out and {k: out[name][k] for k in measured} != measured:
+                raise ValueError(f"{task}: part '{name}' has another size in layout {key}: {measured}")
+            out[name] = {
+                "object": obj,
+                "point": PICK[:-1] + f".parts.{name}.point}}",
+                "yaw_deg": PICK[:-1] + f".parts.{name}.yaw_deg}}",
+                **measured,
+            }
+    return out
+
+
+def xylophone_bars(world) -> list[tuple[str, list[float], float, list[float], float]]:
+    """lowest_tune's parts: each bar of the goal's ``bars`` (separate static bodies in the world):
+    the top centre of the bar, the yaw of its length (the bar's y axis), [length, width] and
+    thickness."""
+    import numpy as np
+    import pybullet as p
+
+    goal = world.goal
+    poses = {o.name: o.pose for o in world.objects}
+    half_w, half_t = goal["bar_half_width"], goal["bar_half_thickness"]
+    out = []
+    for bar in goal["bars"]:
+        pose = poses[bar["name"]]
+        R = np.array(p.getMatrixFromQuaternion(pose.quaternion)).reshape(3, 3)
+        top = np.asarray(pose.position) + R[:, 2] * half_t
+        yaw = math.degrees(math.atan2(R[1, 1], R[0, 1]))
+        out.append((bar["name"], top.tolist(), yaw, [bar["length"], 2 * half_w], 2 * half_t))
+    return out
+
+
+TASK_PARTS["lowest_tune"] = ("xylophone", xylophone_bars)
+
+
+def part_specs(task: str, world_json: Path) -> dict:
+    """name -> {point, yaw_deg, size, thickness} of ``task``'s named parts (:data:`TASK_PARTS`) in
+    a generated world (rounded as a user would write them)."""
+    from pwtf import schemas
+
+    if task not in TASK_PARTS:
+        return {}
+    world = schemas.load(world_json, schemas.World)
+    return {
+        name: {
+            "point": [round(float(x), 4) for x in top],
+            "yaw_deg": round(float(yaw), 2),
+            "size": [round(float(x), 4) for x in size],
+            "thickness": round(float(thickness), 4),
+        }
+        for name, top, yaw, size, thickness in TASK_PARTS[task][1](world)
+    }
 
 
 def _joint_clicks(task: str, world_json: Path) -> dict:
@@ -236,16 +334,36 @@ def write_all(conf_dir: Path, scenes: list[str] | None = None) -> list[Path]:
         )
         out = conf_dir / "objects" / path.name
         out.parent.mkdir(exist_ok=True)
-        write_text(
-            out, HEADER.format(scene=path.stem) + yaml.safe_dump(data, sort_keys=False), stage="config"
-        )
+        header = HEADER.format(scene=path.stem)
+        if scene["task"] in TASK_PARTS:
+            parts = list(data["twin"]["build"]["parts"])
+            obj = TASK_PARTS[scene["task"]][0]
+            header += PARTS_COMMENT.format(parts=f"{parts[0]} .. {parts[-1]}", obj=obj)
+        write_text(out, header + yaml.safe_dump(data, sort_keys=False), stage="config")
         written.append(out)
     return written
 
 
-if __name__ == "__main__":
+def cli(argv=None) -> list[Path]:
+    """``python -m pwtf.segment.scene_objects [conf_dir [scene ...]]``: regenerate conf/objects."""
+    import argparse
+
     from pwtf.config import CONF_DIR
 
-    conf = Path(sys.argv[1]) if len(sys.argv) > 1 else CONF_DIR
-    for p in write_all(conf, sys.argv[2:] or None):
-        print(p)
+    parser = argparse.ArgumentParser(
+        prog="python -m pwtf.segment.scene_objects",
+        description="Write conf_dir/objects/<scene>.yaml (the task's objects, static targets, "
+        "materials, joints, named parts and one click per object per layout) for the synthetic scenes "
+        "of conf_dir/scene from their generated layouts.",
+    )
+    parser.add_argument("conf_dir", nargs="?", type=Path, default=CONF_DIR, help=f"default {CONF_DIR}")
+    parser.add_argument("scenes", nargs="*", help="only these scenes (default: every synthetic scene)")
+    args = parser.parse_args(argv)
+    written = write_all(args.conf_dir, args.scenes or None)
+    for path in written:
+        print(path)
+    return written
+
+
+if __name__ == "__main__":
+    cli(sys.argv[1:])

@@ -6,7 +6,8 @@ true surface, volumetric IoU against the watertight true object (objects larger 
 centroid error (mm), volume error (%), the twin's mass against the world's (movable objects), and
 the settling displacement (mm) when the twin is loaded with the Franka (the twin's own property,
 reported here beside the rest). A part cut out as a jointed link (a spacebar) counts with its
-object.
+object; a named static part (twin.build.parts: a xylophone's bar, its own body) is measured on
+its own against the true part of that name, and its object without it.
 """
 
 from __future__ import annotations

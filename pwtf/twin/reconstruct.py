@@ -22,6 +22,10 @@ Per object (from :func:`pwtf.segment.segment`):
   nearer one of its jointed parts' closed meshes than its base's go with that part, in the part
   link's frame (``objects/<name>/<link>_gaussians.ply``, twin.json ``link_gaussians``), so they
   follow the joint.
+* **named parts** — a static object's user-declared parts (``parts``: the bars of a xylophone, a
+  click, a size and a thickness each, :class:`PartRegion`) are cut out of its solid like jointed
+  parts, but each becomes its own static body named as the part (``objects/<part>/``, its own hull
+  and Gaussians), so contacts are per part.
 
 The background (everything else, with the table patched under the objects) is one static body:
 a thick box under the table plane plus the background's parts above the table as a concave mesh.
@@ -60,20 +64,21 @@ STAGE = "twin"
 
 
 @dataclass
-class JointRegion:
-    """A part of an object that moves on a joint (a key, a button, a lid), **user-supplied**:
-    conf/objects/<scene>.yaml ``twin.build.joints.<joint name>``. The twin cuts the part out of
-    the object's solid (the voxels over its footprint, ``thickness`` deep below its top) and builds
-    it as a child link on this joint, with a spring towards ``rest`` like the ground-truth twin's
-    joints (pwtf.synth.world's springs); the planner and the task read ``<object>/<joint name>``.
+class PartRegion:
+    """A named part of an object, **user-supplied**: a click on it, its footprint and how deep it
+    reaches below its top (a user measures these; conf/objects/<scene>.yaml). The twin cuts the
+    part out of the object's solid: the voxels over its footprint, ``thickness`` deep below the
+    footprint's top (:func:`split_parts`).
 
-    Lengths in metres, angles in radians, the table frame throughout (the twin's object frames
+    As ``twin.build.parts.<part name>`` (one bar of a xylophone) the part becomes its own static
+    body named ``<part name>`` (contacts are per body, so a task can ask which bar a stick
+    touches); :class:`JointRegion` (``twin.build.joints``) makes it a jointed link instead.
+
+    Lengths in metres, angles in degrees, the table frame throughout (the twin's object frames
     are aligned with it)."""
 
     object: str = ""
     """The object (a named target or movable object) the part belongs to."""
-    link: str = "part"
-    """Name of the part's link (also listed in the object's ``links``)."""
     point: list[float] = field(default_factory=list)
     """A click on the part (table frame): the centre of its footprint."""
     size: list[float] = field(default_factory=lambda: [0.1, 0.02])
@@ -82,6 +87,28 @@ class JointRegion:
     """Direction of the footprint's length in the table plane; None: the object's long axis."""
     thickness: float = 0.008
     """How deep the part reaches below its top surface."""
+
+    def validate(self, name: str, what: str = "part") -> None:
+        if not self.object:
+            raise ValueError(f"twin {what} '{name}': name the object it belongs to (object: ...)")
+        if len(self.point) != 3 or len(self.size) != 2 or min(self.size) <= 0:
+            raise ValueError(f"twin {what} '{name}': point needs x, y, z and size a positive length, width")
+        if self.thickness <= 0:
+            raise ValueError(f"twin {what} '{name}': needs thickness > 0")
+
+
+@dataclass
+class JointRegion(PartRegion):
+    """A part of an object that moves on a joint (a key, a button, a lid), **user-supplied**:
+    conf/objects/<scene>.yaml ``twin.build.joints.<joint name>``. The twin cuts the part out of
+    the object's solid like a :class:`PartRegion` and builds it as a child link on this joint,
+    with a spring towards ``rest`` like the ground-truth twin's joints (pwtf.synth.world's
+    springs); the planner and the task read ``<object>/<joint name>``.
+
+    Lengths in metres, angles in radians (``yaw_deg``: degrees), the table frame throughout."""
+
+    link: str = "part"
+    """Name of the part's link (also listed in the object's ``links``)."""
     type: str = "prismatic"
     """'prismatic' or 'revolute'."""
     axis: list[float] = field(default_factory=lambda: [0.0, 0.0, 1.0])
@@ -99,11 +126,8 @@ class JointRegion:
     rest: float = 0.0
     """Spring rest position (above ``upper``: a preloaded key)."""
 
-    def validate(self, name: str) -> None:
-        if not self.object:
-            raise ValueError(f"twin joint '{name}': name the object it belongs to (object: ...)")
-        if len(self.point) != 3 or len(self.size) != 2 or min(self.size) <= 0:
-            raise ValueError(f"twin joint '{name}': point needs x, y, z and size a positive length, width")
+    def validate(self, name: str, what: str = "joint") -> None:
+        super().validate(name, what)
         if self.type not in ("prismatic", "revolute"):
             raise ValueError(f"twin joint '{name}': type must be prismatic or revolute, got {self.type!r}")
         if self.lower > self.upper or self.thickness <= 0 or np.linalg.norm(self.axis) == 0:
@@ -176,6 +200,11 @@ class TwinBuildConfig:
     joints: dict[str, JointRegion] = field(default_factory=dict)
     """User-supplied joints where known: joint name -> :class:`JointRegion` (the part of an object
     that moves: the spacebar of a keyboard). Empty: every object is one rigid body."""
+    parts: dict[str, PartRegion] = field(default_factory=dict)
+    """User-supplied named parts of ``static`` objects: part name -> :class:`PartRegion` (the bars
+    of a xylophone). Each is cut out of its object's solid as its own static body of that name,
+    with its own collision hull, Gaussians and contacts (``objects/<part name>/``; metrics.json
+    ``part_of``). Empty: no object is split into bodies."""
     static: list[str] = field(default_factory=list)
     """Named objects that stay put (a drum, a power strip, a keyboard on the desk): static bodies
     in the twin (mass 0). The rest are movable rigid bodies."""
@@ -209,6 +238,15 @@ class TwinBuildConfig:
         validate(self.materials, self.densities)
         for name, jr in self.joints.items():
             jr.validate(name)
+        for name, pr in self.parts.items():
+            pr.validate(name)
+            if pr.object not in self.static:
+                raise ValueError(
+                    f"twin part '{name}': its object '{pr.object}' must be static (twin.build.static) "
+                    "to be split into static bodies"
+                )
+            if name == pr.object or name in self.static or name in self.joints:
+                raise ValueError(f"twin part '{name}': the name is already an object's or a joint's")
 
     def density_of(self, name: str) -> tuple[float, str]:
         """(kg/m^3, source) of object ``name``: the user's density, material, else ``density``."""
@@ -559,13 +597,13 @@ def voxel_inertia(solid: Solid, com: np.ndarray, mass: float) -> np.ndarray:
 
 
 def split_parts(solid: Solid, parts, plane: Plane, name: str, smooth: int = 5) -> tuple[Solid, list]:
-    """Cut each user-declared part (:class:`JointRegion`) out of ``solid``.
+    """Cut each user-declared part (:class:`PartRegion` or :class:`JointRegion`) out of ``solid``.
 
     A part is the solid's voxels over its footprint (the rectangle ``size`` around ``point``, along
     ``yaw_deg`` or the solid's long axis) within ``thickness`` of the footprint's top surface (the
     median top of its voxel columns). The body loses those voxels, plus a one-voxel margin around
     the footprint and, under a prismatic part, the depth the part travels along the table normal
-    (so the part can move). Returns (the body's solid, [(joint name, JointRegion, part solid)])."""
+    (so the part can move). Returns (the body's solid, [(part or joint name, region, part solid)])."""
     occ = solid.occupancy.copy()
     v, lo, T = solid.voxel, solid.origin, solid.to_world
     Rinv = T[:3, :3].T
@@ -576,6 +614,7 @@ def split_parts(solid: Solid, parts, plane: Plane, name: str, smooth: int = 5) -
     xy = np.stack([X[cols], Y[cols]], 1)
     out = []
     for jname, jr in parts:
+        what, key = ("joint", "joints") if isinstance(jr, JointRegion) else ("part", "parts")
         click = Rinv @ (np.asarray(jr.point, float) - T[:3, 3])
         if jr.yaw_deg is None:
             ev, evec = np.linalg.eigh(np.cov((xy - xy.mean(0)).T))
@@ -594,27 +633,25 @@ def split_parts(solid: Solid, parts, plane: Plane, name: str, smooth: int = 5) -
         if not has.any():
             raise StageError(
                 STAGE,
-                f"joint '{jname}': no part of '{name}' under its footprint around {list(jr.point)}",
+                f"{what} '{jname}': no part of '{name}' under its footprint around {list(jr.point)}",
                 None,
-                "check twin.build.joints: point (table frame) and size must cover the part",
+                f"check twin.build.{key}: point (table frame) and size must cover the part",
             )
         top_idx = nz - 1 - np.argmax(col[:, :, ::-1], axis=2)
         top = float(np.median(lo[2] + (top_idx[has] + 1) * v))
         part = col & (zc > top - jr.thickness)[None, None, :]
-        axis = np.asarray(jr.axis, float) / np.linalg.norm(jr.axis)
-        travel = (
-            max(abs(jr.lower), abs(jr.upper)) * abs(float(axis @ plane.normal))
-            if jr.type == "prismatic"
-            else 0.0
-        )
+        travel = 0.0  # a static part or a revolute one: nothing below it moves out of its way
+        if isinstance(jr, JointRegion) and jr.type == "prismatic":
+            axis = np.asarray(jr.axis, float) / np.linalg.norm(jr.axis)
+            travel = max(abs(jr.lower), abs(jr.upper)) * abs(float(axis @ plane.normal))
         grown = (np.abs(s) <= half[0] + v) & (np.abs(t) <= half[1] + v)
         cut = occ & grown[:, :, None] & (zc > top - jr.thickness - travel)[None, None, :]
         if not part.any() or cut.sum() >= occ.sum():
             raise StageError(
                 STAGE,
-                f"joint '{jname}': its part would take all of '{name}' (or nothing)",
+                f"{what} '{jname}': it would take all of '{name}' (or nothing)",
                 None,
-                "check twin.build.joints: size and thickness",
+                f"check twin.build.{key}: size and thickness",
             )
         occ &= ~cut
         out.append((jname, jr, Solid(part, lo, v, T, solid_mesh(part, lo, v, T, 0))))
@@ -806,6 +843,10 @@ class BuiltObject:
     frame, axes aligned with the table's))]."""
     base_mesh: trimesh.Trimesh | None = None
     """With ``parts``: the base link's closed mesh (the body without its parts), table frame."""
+    segmented: trimesh.Trimesh | None = None
+    """This body's part of the segmented surface (None: the whole segmented object's)."""
+    part_of: str = ""
+    """A named static part (:class:`PartRegion`): the object it was cut out of."""
 
     @property
     def flat(self) -> bool:
@@ -900,6 +941,57 @@ def _flat_object(c, surface: trimesh.Trimesh, plane: Plane, out_dir: Path, cfg: 
     return b, region
 
 
+def surface_faces_in(surface: trimesh.Trimesh, part: Solid, margin_voxels: int = 2) -> np.ndarray:
+    """(F,) bool: the faces of ``surface`` whose centres lie in ``part``'s voxels grown by
+    ``margin_voxels`` (the seen surface of a part cut out of its object's solid)."""
+    occ = (
+        ndimage.binary_dilation(part.occupancy, iterations=margin_voxels) if margin_voxels else part.occupancy
+    )
+    T = part.to_world
+    local = (np.asarray(surface.triangles_center) - T[:3, 3]) @ T[:3, :3]
+    idx = np.floor((local - part.origin) / part.voxel).astype(np.int64)
+    inside = np.all((idx >= 0) & (idx < np.asarray(occ.shape)), axis=1)
+    out = np.zeros(len(idx), bool)
+    out[inside] = occ[tuple(idx[inside].T)]
+    return out
+
+
+def static_part_body(
+    name: str, parent, part: Solid, surface: trimesh.Trimesh, density: float, out_dir: Path, cfg
+) -> tuple[BuiltObject, dict]:
+    """Write a named static part (:class:`PartRegion`, cut out of ``parent``'s solid) as its own
+    static body under ``out_dir/objects/<name>/``: closed mesh, one convex hull, its part of the
+    segmented ``surface`` and a URDF; return it and its metrics.json entry."""
+    com = part.centroid
+    d = out_dir / "objects" / slug(name)
+    d.mkdir(parents=True)
+    local = part.mesh.copy()
+    local.apply_translation(-com)
+    local.export(d / "visual.obj")
+    write_hulls(d / "collision.obj", [local.convex_hull])
+    faces = np.nonzero(surface_faces_in(surface, part))[0]
+    own = surface.submesh([faces], append=True) if len(faces) else part.mesh
+    own.export(d / "surface.ply")
+    mass = max(cfg.min_mass, part.volume * density)
+    (d / f"{slug(name)}.urdf").write_text(
+        object_urdf(slug(name), mass, voxel_inertia(part, com, mass), _rgba(own))
+    )
+    b = BuiltObject(name, "part", part, com, mass, 1, "hull", Pose([float(x) for x in com]), part.mesh)
+    b.segmented, b.part_of = own, parent.name
+    stats = {
+        "com": com.tolist(),
+        "volume_m3": part.volume,
+        "mass_kg": mass,
+        "density_kg_m3": density,
+        "hulls": 1,
+        "decomposition": "hull",
+        "lift_m": 0.0,
+        "part_of": parent.name,
+        "surface_faces": int(len(faces)),
+    }
+    return b, stats
+
+
 def build_twin(
     seg: Segmentation,
     gaussians,
@@ -920,11 +1012,23 @@ def build_twin(
         support_of(seg, k, cfg) if cfg.stand_on_support and c.kind != "color" else (0.0, 0)
         for k, c in enumerate(seg.objects)
     ]
+    solids = {c.name for c in seg.objects if c.kind != "color"}
+    for key, regions_of in (("parts", cfg.parts), ("joints", cfg.joints)):
+        unknown = {n: r.object for n, r in regions_of.items() if r.object not in solids}
+        if unknown:
+            raise StageError(
+                STAGE,
+                f"twin.build.{key} {sorted(unknown)} belong to {sorted(set(unknown.values()))}, which "
+                f"the segmentation has no solid object of (objects: {sorted(solids)})",
+                None,
+                f"name an object of segment.movable / segment.targets in twin.build.{key}.<name>.object",
+            )
     for k, c in enumerate(seg.objects):
         t0 = time.perf_counter()
         surface = seg.object_mesh(k)
         if c.kind == "color":
             b, region = _flat_object(c, surface, seg.plane, out_dir, cfg)
+            b.segmented = surface
             built.append(b)
             regions.append(region)
             object_meshes.append(b.surface)
@@ -950,6 +1054,14 @@ def build_twin(
                 "check the segmentation picture; the object may be flat or barely seen",
             )
         density, density_source = cfg.density_of(c.name)
+        # Named static parts (a xylophone's bars) first: their own bodies, after this one.
+        statics = [(n, pr) for n, pr in cfg.parts.items() if pr.object == c.name]
+        static_parts, own_surface = [], surface
+        if statics:
+            solid, static_parts = split_parts(solid, statics, seg.plane, c.name, cfg.smooth_iterations)
+            faces = [surface_faces_in(surface, part) for _, _, part in static_parts]
+            rest = ~np.any(faces, axis=0)
+            own_surface = surface.submesh([np.nonzero(rest)[0]], append=True) if rest.any() else surface
         parts = [(n, jr) for n, jr in cfg.joints.items() if jr.object == c.name]
         body, split = solid, []
         if parts:
@@ -960,7 +1072,7 @@ def build_twin(
         local = body.mesh.copy()
         local.apply_translation(-com)
         local.export(d / "visual.obj")
-        surface.export(d / "surface.ply")
+        own_surface.export(d / "surface.ply")
         method, hulls = decompose(d / "visual.obj", d / "collision.obj", cfg)
         mass = max(cfg.min_mass, body.volume * density)
         inertia = voxel_inertia(body, com, mass)
@@ -994,6 +1106,7 @@ def build_twin(
         pose = Pose([float(x) for x in com + lift * seg.plane.normal], [0.0, 0.0, 0.0, 1.0])
         b = BuiltObject(c.name, c.role, solid, com, mass, hulls, method, pose, solid.mesh, joints, links)
         b.parts, b.base_mesh = part_frames, (body.mesh if split else None)
+        b.segmented = own_surface
         built.append(b)
         object_meshes.append(solid.mesh)
         stats["objects"][c.name] = {
@@ -1017,6 +1130,15 @@ def build_twin(
                 }
                 for ch in children
             }
+        if static_parts:
+            stats["objects"][c.name]["static_parts"] = [n for n, _, _ in static_parts]
+        for pname, _, part in static_parts:
+            t1 = time.perf_counter()
+            pb, st = static_part_body(pname, c, part, surface, density, out_dir, cfg)
+            st.update(density_from=density_source, time_s=time.perf_counter() - t1)
+            built.append(pb)
+            object_meshes.append(part.mesh)
+            stats["objects"][pname] = st
     # Background: patched mesh as visual; a table box plus the parts above the table as collision.
     robot = _robot(robot, cfg)
     mount = np.asarray(robot.base_pose.position, float)
@@ -1085,8 +1207,8 @@ def build_twin(
             role=b.role,
             urdf=f"objects/{slug(b.name)}/{slug(b.name)}.urdf",
             pose=b.pose,
-            movable=not b.flat and b.name not in cfg.static,
-            mass=b.mass if b.name not in cfg.static else 0.0,
+            movable=not b.flat and b.name not in cfg.static and not b.part_of,
+            mass=b.mass if b.name not in cfg.static and not b.part_of else 0.0,
             lateral_friction=cfg.friction,
             gaussians=gaussian_paths.get(b.name, ""),
             joints=list(b.joints),
@@ -1223,7 +1345,8 @@ def object_metrics(seg: Segmentation, built: list[BuiltObject], world_json, voxe
             out[b.name] = {"note": "no ground-truth object of this name"}
             continue
         lo, hi = gt.bounds[0] - 0.03, gt.bounds[1] + 0.03
-        seg_m = surface_metrics(seg.object_mesh(k), gt, (lo, hi), count=20_000)
+        own = b.segmented if b.segmented is not None else seg.object_mesh(k)
+        seg_m = surface_metrics(own, gt, (lo, hi), count=20_000)
         if b.flat:
             w = gt.area_faces[:, None]
             true_c = (gt.triangles_center * w).sum(0) / w.sum()

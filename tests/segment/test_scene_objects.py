@@ -14,7 +14,7 @@ import yaml
 from pwtf import schemas
 from pwtf.config import CONF_DIR, available, compose, stage_params
 from pwtf.io import StageError
-from pwtf.segment.scene_objects import TASK_JOINTS, TASK_OBJECTS
+from pwtf.segment.scene_objects import TASK_JOINTS, TASK_OBJECTS, TASK_PARTS
 
 
 def _scene(path):
@@ -103,8 +103,11 @@ def _check_clicks(scene: str, profiles, tmp: Path) -> list[str]:
         boxes = _boxes(world, root)
         seg = stage_params(cfg, "segment")["segment"]
         clicks = {n: seg["points"][n] for n in seg["movable"] + seg["targets"]}
-        for joint in stage_params(cfg, "twin")["twin"]["build"].get("joints", {}).values():
+        build = stage_params(cfg, "twin")["twin"]["build"]
+        for joint in build.get("joints", {}).values():
             clicks[f"{joint['object']}/{joint['link']}"] = joint["point"]
+        for name, part in build.get("parts", {}).items():  # a part's own body (a xylophone's bar)
+            clicks[name] = part["point"]
         for name, point in clicks.items():
             box = boxes[name.split("/")[0]]
             if not np.all((box[0] - 0.005 <= point) & (point <= box[1] + 0.005)):
@@ -136,3 +139,37 @@ def test_every_joint_task_writes_its_joint_clicks():
         layouts = yaml.safe_load((CONF_DIR / "objects" / path.name).read_text())["segment"]["layouts"]
         for layout in layouts.values():
             assert set(layout.get("joints", {})) == set(TASK_JOINTS.get(task, {})), path.stem
+
+
+def test_every_parts_task_writes_a_click_per_part_per_layout():
+    for path in _synthetic_scenes():
+        task = _scene(path)["task"]
+        data = yaml.safe_load((CONF_DIR / "objects" / path.name).read_text())
+        parts = set(data.get("twin", {}).get("build", {}).get("parts", {}))
+        assert bool(parts) == (task in TASK_PARTS), path.stem
+        for layout in data["segment"]["layouts"].values():
+            assert set(layout.get("parts", {})) == parts, path.stem
+
+
+def test_lowest_tune_bars_are_parts_clicked_on_each_bar_in_every_profiles_world(tmp_path):
+    """The twin gets one part per bar of the goal, named as the goal names it, clicked on that
+    bar (within 5 mm of its top centre), along its length and with its measured size, in the
+    world each profile's board makes (~10 s: two layouts)."""
+    misses = _check_clicks("lowest_tune_s1", available("profile"), tmp_path)
+    assert not misses, "\n".join(misses)
+    for profile in ("ci", "default"):
+        cfg = compose("lowest_tune_s1", profile)
+        world = _scan_world(cfg, tmp_path / profile)
+        parts = stage_params(cfg, "twin")["twin"]["build"]["parts"]
+        goal, poses = world.goal, {o.name: o.pose for o in world.objects}
+        assert list(parts) == [b["name"] for b in goal["bars"]] and goal["target"] in parts
+        for bar in goal["bars"]:
+            part = parts[bar["name"]]
+            R = np.array(p.getMatrixFromQuaternion(poses[bar["name"]].quaternion)).reshape(3, 3)
+            top = np.asarray(poses[bar["name"]].position) + R[:, 2] * goal["bar_half_thickness"]
+            assert part["object"] == "xylophone"
+            assert np.linalg.norm(np.asarray(part["point"]) - top) < 0.005, (profile, bar["name"])
+            along = np.radians(part["yaw_deg"])
+            assert abs(np.cos(along) * R[0, 1] + np.sin(along) * R[1, 1]) > 0.999, (profile, bar["name"])
+            assert part["size"] == pytest.approx([bar["length"], 2 * goal["bar_half_width"]], abs=1e-4)
+            assert part["thickness"] == pytest.approx(2 * goal["bar_half_thickness"], abs=1e-4)
