@@ -44,8 +44,9 @@ def _twin_path(args, tmp: Path) -> tuple[Path, str]:
     return twin, "ground truth (built for the bench)"
 
 
-def _start_state(twin_json: Path, out: Path) -> tuple[Path, str]:
-    """Open gripper 4 cm above the first movable object, pointing down (simulated moves)."""
+def _start_state(twin_json: Path, out: Path, above: str = "") -> tuple[Path, str]:
+    """Open gripper 4 cm above the twin's last movable object (or the object named ``above``),
+    pointing down (simulated moves)."""
     from pwtf.sim.pool import save_state_file
     from pwtf.sim.robot import down_quat
     from pwtf.tasks.state import base_pose
@@ -54,7 +55,9 @@ def _start_state(twin_json: Path, out: Path) -> tuple[Path, str]:
     tw = load(twin_json)
     try:
         movable = [o.name for o in tw.twin.objects if o.movable]
-        target = movable[-1] if movable else None
+        if above and above not in tw.bodies:
+            raise SystemExit(f"--above {above!r}: the twin has no such object (it has {sorted(tw.bodies)})")
+        target = above or (movable[-1] if movable else None)
         if target is not None:
             pos, _ = base_pose(tw.client, tw.bodies[target])
             tw.robot.move_to(pos + [0.0, 0.0, 0.10], down_quat(0.0))
@@ -126,6 +129,12 @@ def main() -> None:
     ap.add_argument("--size", type=int, default=256)
     ap.add_argument("--serial-rollouts", type=int, default=30, help="candidates timed serially")
     ap.add_argument("--target-s", type=float, default=10.0)
+    ap.add_argument(
+        "--above",
+        default="",
+        help="object the gripper starts 4 cm above (default: the twin's last movable object; in a "
+        "reconstructed twin whose target is movable too that is the target, e.g. the basket)",
+    )
     ap.add_argument("--json", default="", help="also write the figures to this JSON file")
     ap.add_argument(
         "--compare",
@@ -151,7 +160,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
         twin_json, twin_kind = _twin_path(args, tmp)
-        state, near = _start_state(twin_json, tmp / "start.bullet")
+        state, near = _start_state(twin_json, tmp / "start.bullet", args.above)
         fig.update(twin=str(twin_json), twin_kind=twin_kind, gripper_above=near)
         cfg = CemConfig(
             samples=args.samples, iterations=args.iterations, group=args.group, render_size=args.size

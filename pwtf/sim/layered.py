@@ -9,7 +9,15 @@ A future is composited, per pixel by depth, from
   box only. A part that has not moved from the rollout's start state (:meth:`begin_state`) reuses
   its start-state layer, so a candidate re-renders only the objects it moved;
 * the **gripper layer**: hand and fingers drawn by pybullet's TinyRenderer with everything else
-  hidden (the arm is simulated, not drawn), with its depth buffer.
+  hidden (the arm is simulated, not drawn), with its depth buffer, inside the projected bounding
+  boxes of their visual meshes (TinyRenderer's time is about 1.5 ms for the hand's 7,000
+  triangles plus a share per pixel it fills).
+
+The moved parts and the compositing are the per-candidate work besides the gripper. With the
+numba backend a moved part is projected in numpy from float64 arrays prepared once
+(:class:`PartArrays`) and rasterized by :func:`pwtf.splat.render.raster_projected`, and layers
+are composited by compiled loops (:func:`over_into`, :func:`to_image`) that give the numpy
+formulas' float32 results bit for bit.
 
 :meth:`LayeredRenderer.full` renders the same scene in one pass (every Gaussian at its current
 pose, then the gripper) — the reference the layered result is compared with.
@@ -62,7 +70,8 @@ class LayeredConfig:
     """A part moved farther than this (or turned more than ``move_tol_rad``) is re-rendered."""
     move_tol_rad: float = 2e-3
     backend: str = "numba"
-    """pwtf.splat.render backend: 'numba' (CPU), 'torch' or 'gsplat' (CUDA)."""
+    """pwtf.splat.render backend: 'numba' (CPU; moved parts projected in numpy, see the module
+    doc), 'torch' or 'gsplat' (CUDA)."""
     max_gaussians_per_mesh: int = 60000
     """Cap on the surfels sampled from one static mesh."""
     max_gaussians_per_part: int = 15000
@@ -272,6 +281,100 @@ class Layer:
     x0: int = 0
 
 
+class PartArrays:
+    """A part's Gaussians as float64 numpy arrays in the part's frame, for projecting the part at
+    many poses without torch (a moved part is re-rendered per candidate; for the few hundred
+    surfels of a reconstructed object, torch's per-call overhead was most of that render)."""
+
+    def __init__(self, g):
+        with torch.no_grad():
+            self.means = g.means.detach().double().numpy().copy()
+            self.rot = g.rotations.detach().double().numpy().copy()
+            self.scales = g.scales.detach().double().numpy().copy()
+            self.opacities = np.ascontiguousarray(g.opacities.detach().double().numpy())
+            self.max_scale = float(np.exp(g.log_scales.detach().double().numpy().max())) if len(g) else 0.0
+            # Degree-0 colour does not depend on the view: once. Higher degrees per projection.
+            self.colors = (
+                np.ascontiguousarray(g.colors().detach().double().numpy()) if g.sh_degree == 0 else None
+            )
+        self._g = g
+
+    def __len__(self) -> int:
+        return len(self.means)
+
+    def project(self, T: np.ndarray, K: np.ndarray, c2w: np.ndarray) -> tuple[dict, np.ndarray]:
+        """The part at world pose ``T`` (4x4) seen by camera ``K``, ``c2w``: the projected arrays
+        :func:`pwtf.splat.render.raster_projected` takes (the same quantities as
+        :func:`pwtf.splat.render.project` of the transformed Gaussians, in float64), and the
+        surfels' world positions."""
+        R, t = T[:3, :3], T[:3, 3]
+        means = self.means @ R.T + t
+        rot = np.einsum("ij,njk->nik", R, self.rot)
+        R_cw, cam = c2w[:3, :3], c2w[:3, 3]
+        a_u = (rot[:, :, 0] @ R_cw) * self.scales[:, 0:1]
+        a_v = (rot[:, :, 1] @ R_cw) * self.scales[:, 1:2]
+        view = means - cam
+        p_c = view @ R_cw
+        M = np.stack([a_u, a_v, p_c], axis=-1)
+        Tm = np.ascontiguousarray(np.einsum("ij,njk->nik", K, M))
+        depths = np.ascontiguousarray(Tm[:, 2, 2])
+        means2d = np.ascontiguousarray(Tm[:, :2, 2] / np.maximum(depths, 1e-12)[:, None])
+        n = rot[:, :, 2]
+        n = np.ascontiguousarray(np.where(((n * view).sum(-1) > 0)[:, None], -n, n))
+        if self.colors is not None:
+            colors = self.colors
+        else:
+            dirs = view / np.maximum(np.linalg.norm(view, axis=-1, keepdims=True), 1e-12)
+            with torch.no_grad():
+                c = self._g.colors(torch.as_tensor(dirs, dtype=self._g.dtype))
+            colors = np.ascontiguousarray(c.double().numpy())
+        arrays = dict(
+            T=Tm, means2d=means2d, depths=depths, opacities=self.opacities, colors=colors, normals=n
+        )
+        return arrays, means
+
+
+def _window_of(means: np.ndarray, max_scale: float, K, c2w, size: int, margin: float = 3.0):
+    """:func:`_window` from surfel world positions and the largest surfel scale."""
+    w2c = np.linalg.inv(np.asarray(c2w, float))
+    xc = means @ w2c[:3, :3].T + w2c[:3, 3]
+    front = xc[:, 2] > NEAR
+    if not front.any():
+        return (0, 0, 0, 0)
+    xc = xc[front]
+    uv = xc[:, :2] / xc[:, 2:3] * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+    r = margin * max_scale * K[0, 0] / xc[:, 2].min() + 2
+    x0, y0 = np.floor(uv.min(0) - r).astype(int)
+    x1, y1 = np.ceil(uv.max(0) + r).astype(int)
+    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, size), min(y1, size)
+    return (int(y0), int(x0), int(y1 - y0), int(x1 - x0))
+
+
+def part_layer_numpy(pa: PartArrays, T: np.ndarray, K, c2w, size: int) -> Layer | None:
+    """A moved part's layer (its Gaussians at world pose ``T``, inside the part's image box) by
+    the numba rasterizer on arrays projected in numpy: the same image as ``_splat_layer`` of the
+    transformed Gaussians with the numba backend, to float rounding (float64 throughout instead
+    of float32 before the rasterizer)."""
+    from pwtf.splat.render import raster_projected
+
+    if len(pa) == 0:
+        return None
+    K = np.asarray(K, float)
+    c2w = np.asarray(c2w, float)
+    means = pa.means @ T[:3, :3].T + T[:3, 3]
+    y0, x0, h, w = _window_of(means, pa.max_scale, K, c2w, size)
+    if h <= 0 or w <= 0:
+        return None
+    Kc = K.copy()
+    Kc[0, 2] -= x0
+    Kc[1, 2] -= y0
+    arrays, _ = pa.project(T, Kc, c2w)
+    out = raster_projected(arrays, w, h, NEAR, FAR)
+    alpha = out[..., 3].astype(np.float32)
+    depth = np.where(alpha > 1e-3, out[..., 4].astype(np.float32), np.inf).astype(np.float32)
+    return Layer(out[..., :3].astype(np.float32), alpha, depth, y0, x0)
+
+
 def _splat_layer(g, K, c2w, size: int, backend: str, window=None) -> Layer | None:
     from pwtf.splat import render
 
@@ -324,10 +427,64 @@ def hide_all_but_gripper(tw) -> None:
     tw._arm_hidden = True
 
 
+GRIPPER_LINKS = (8, 9, 10)
+"""The Panda's hand and fingers: the links the gripper layer draws."""
+
+
+def _gripper_corners(tw) -> dict[int, np.ndarray]:
+    """Link -> (8, 3) corners of its visual meshes' bounding box in the link's URDF frame,
+    inflated by 1 cm (cached on the world)."""
+    cached = getattr(tw, "_gripper_corners", None)
+    if cached is not None:
+        return cached
+    import trimesh
+
+    out: dict[int, np.ndarray] = {}
+    for v in p.getVisualShapeData(tw.robot.body, physicsClientId=tw.client):
+        link, path = v[1], v[4].decode()
+        if link not in GRIPPER_LINKS or not path or not Path(path).is_file():
+            continue
+        verts = np.asarray(trimesh.load(path, force="mesh", process=False).vertices, float) * np.asarray(v[3])
+        R = np.array(p.getMatrixFromQuaternion(v[6])).reshape(3, 3)
+        verts = verts @ R.T + np.asarray(v[5])
+        lo, hi = verts.min(0) - 0.01, verts.max(0) + 0.01
+        box = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        out[link] = np.concatenate([out[link], box]) if link in out else box
+    tw._gripper_corners = out
+    return out
+
+
 def _gripper_window(tw, K, c2w, size: int, radius_m: float = 0.13) -> tuple[int, int, int, int]:
-    """Image box (y0, x0, h, w) around the hand and fingers."""
+    """Image box (y0, x0, h, w) around the hand and fingers: the projected corners of their
+    visual meshes' bounding boxes (+1 cm, +2 px); where a mesh is not found, a sphere of
+    ``radius_m`` around each link. About a sixth of the sphere box's pixels, and TinyRenderer's
+    time grows with the pixels it fills."""
     cid, body = tw.client, tw.robot.body
-    pts = np.array([p.getLinkState(body, j, physicsClientId=cid)[4] for j in (8, 9, 10, 11)])
+    corners = _gripper_corners(tw)
+    pts, spheres = [], []
+    for j in GRIPPER_LINKS:
+        s = p.getLinkState(body, j, physicsClientId=cid)
+        if j in corners:
+            R = np.array(p.getMatrixFromQuaternion(s[5])).reshape(3, 3)
+            pts.append(corners[j] @ R.T + np.asarray(s[4]))
+        else:
+            spheres.append(np.asarray(s[4]))
+    if spheres or not pts:  # no mesh to bound: the sphere box of the original links
+        spheres += [np.asarray(p.getLinkState(body, 11, physicsClientId=cid)[4])]
+        return _sphere_window(np.array(spheres + [q for b in pts for q in b]), K, c2w, size, radius_m)
+    w2c = np.linalg.inv(np.asarray(c2w, float))
+    xc = np.concatenate(pts) @ w2c[:3, :3].T + w2c[:3, 3]
+    if (xc[:, 2] <= NEAR).any():
+        return (0, 0, size, size)  # reaching behind the camera: the whole image
+    uv = xc[:, :2] / xc[:, 2:3] * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+    x0, y0 = np.floor(uv.min(0) - 2).astype(int)
+    x1, y1 = np.ceil(uv.max(0) + 2).astype(int)
+    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, size), min(y1, size)
+    return (int(y0), int(x0), int(max(y1 - y0, 0)), int(max(x1 - x0, 0)))
+
+
+def _sphere_window(pts: np.ndarray, K, c2w, size: int, radius_m: float) -> tuple[int, int, int, int]:
+    """Image box (y0, x0, h, w) holding spheres of ``radius_m`` around ``pts`` (N, 3)."""
     w2c = np.linalg.inv(np.asarray(c2w, float))
     xc = pts @ w2c[:3, :3].T + w2c[:3, 3]
     if (xc[:, 2] <= NEAR + radius_m).any():
@@ -405,16 +562,25 @@ def _crop(layer: Layer, window) -> Layer:
     return Layer(layer.rgb[sl].copy(), layer.alpha[sl].copy(), layer.depth[sl].copy(), y0, x0)
 
 
-def over_into(acc: Layer, ly: Layer) -> None:
-    """Composite ``ly`` into ``acc`` (in place) where they overlap: per pixel the nearer one goes
-    over the farther one; the result keeps the nearer depth. Cheaper than :func:`merge` for one
-    thin layer at a time (exact unless surfaces of the two layers interleave within a pixel)."""
+def _overlap(acc: Layer, ly: Layer):
+    """Row/column bounds (a0, a1, b0, b1) of the image region where ``ly`` and ``acc`` overlap,
+    or None."""
     lh, lw = ly.alpha.shape
     ah, aw = acc.alpha.shape
     a0, b0 = max(ly.y0, acc.y0), max(ly.x0, acc.x0)
     a1, b1 = min(ly.y0 + lh, acc.y0 + ah), min(ly.x0 + lw, acc.x0 + aw)
     if a1 <= a0 or b1 <= b0:
+        return None
+    return a0, a1, b0, b1
+
+
+def over_into_numpy(acc: Layer, ly: Layer) -> None:
+    """:func:`over_into` in numpy array operations (the reference the compiled loop matches bit
+    for bit; used where numba is missing)."""
+    box = _overlap(acc, ly)
+    if box is None:
         return
+    a0, a1, b0, b1 = box
     s = (slice(a0 - ly.y0, a1 - ly.y0), slice(b0 - ly.x0, b1 - ly.x0))
     d = (slice(a0 - acc.y0, a1 - acc.y0), slice(b0 - acc.x0, b1 - acc.x0))
     rgb_a, al_a, dp_a = acc.rgb[d], acc.alpha[d], acc.depth[d]
@@ -427,10 +593,101 @@ def over_into(acc: Layer, ly: Layer) -> None:
     acc.depth[d] = np.minimum(dp_a, dp_b)
 
 
-def to_image(layer: Layer, background) -> np.ndarray:
-    """uint8 RGB of a merged layer over the background colour."""
+def to_image_numpy(layer: Layer, background) -> np.ndarray:
+    """:func:`to_image` in numpy array operations (the reference of the compiled loop)."""
     out = layer.rgb + (1 - layer.alpha[..., None]) * np.asarray(background, np.float32)
     return (np.clip(out, 0, 1) * 255 + 0.5).astype(np.uint8)
+
+
+_kernels = None
+
+
+def _composite_kernels():
+    """(over, to_image) compiled loops, or None without numba. Same float32 operations in the
+    same order as the numpy versions, so the same bits (no fastmath: no fused multiply-adds)."""
+    global _kernels
+    if _kernels is not None:
+        return _kernels or None
+    try:
+        import numba as nb
+    except ImportError:  # pragma: no cover - numba is a dependency; the numpy path is the fallback
+        _kernels = ()
+        return None
+
+    @nb.njit(cache=True)
+    def over(rgb_a, al_a, dp_a, rgb_b, al_b, dp_b, ay, ax, by, bx, h, w):
+        one = np.float32(1.0)
+        for i in range(h):
+            for j in range(w):
+                da, db = dp_a[ay + i, ax + j], dp_b[by + i, bx + j]
+                aa, ab = al_a[ay + i, ax + j], al_b[by + i, bx + j]
+                if db < da:
+                    wb = one - ab
+                    for c in range(3):
+                        rgb_a[ay + i, ax + j, c] = rgb_b[by + i, bx + j, c] + wb * rgb_a[ay + i, ax + j, c]
+                else:
+                    wa = one - aa
+                    for c in range(3):
+                        rgb_a[ay + i, ax + j, c] = rgb_a[ay + i, ax + j, c] + wa * rgb_b[by + i, bx + j, c]
+                al_a[ay + i, ax + j] = one - (one - aa) * (one - ab)
+                dp_a[ay + i, ax + j] = min(da, db)
+
+    @nb.njit(cache=True)
+    def image(rgb, alpha, bg, out, oy, ox):
+        one, zero = np.float32(1.0), np.float32(0.0)
+        k, half = np.float32(255.0), np.float32(0.5)
+        h, w = alpha.shape
+        for i in range(h):
+            for j in range(w):
+                t = one - alpha[i, j]
+                for c in range(3):
+                    v = rgb[i, j, c] + t * bg[c]
+                    v = min(max(v, zero), one)
+                    out[oy + i, ox + j, c] = np.uint8(v * k + half)
+
+    _kernels = (over, image)
+    return _kernels
+
+
+def _f32(a: np.ndarray) -> bool:
+    return a.dtype == np.float32
+
+
+def over_into(acc: Layer, ly: Layer) -> None:
+    """Composite ``ly`` into ``acc`` (in place) where they overlap: per pixel the nearer one goes
+    over the farther one; the result keeps the nearer depth. Cheaper than :func:`merge` for one
+    thin layer at a time (exact unless surfaces of the two layers interleave within a pixel).
+    A compiled loop over the overlap (float32 layers), else :func:`over_into_numpy`."""
+    k = _composite_kernels()
+    arrays = (acc.rgb, acc.alpha, acc.depth, ly.rgb, ly.alpha, ly.depth)
+    if k is None or not all(_f32(a) for a in arrays):
+        return over_into_numpy(acc, ly)
+    box = _overlap(acc, ly)
+    if box is None:
+        return
+    a0, a1, b0, b1 = box
+    k[0](*arrays, a0 - acc.y0, b0 - acc.x0, a0 - ly.y0, b0 - ly.x0, a1 - a0, b1 - b0)
+
+
+def to_image(layer: Layer, background, out: np.ndarray | None = None) -> np.ndarray:
+    """uint8 RGB of a merged layer over the background colour; written into ``out`` (an image
+    holding the layer's window at (y0, x0)) when given, else a new array of the layer's size."""
+    k = _composite_kernels()
+    bg = np.asarray(background, np.float32)
+    if k is None or not (_f32(layer.rgb) and _f32(layer.alpha)):
+        img = to_image_numpy(layer, bg)
+        if out is None:
+            return img
+        h, w = layer.alpha.shape
+        out[layer.y0 : layer.y0 + h, layer.x0 : layer.x0 + w] = img
+        return out
+    if out is None:
+        h, w = layer.alpha.shape
+        res = np.empty((h, w, 3), np.uint8)
+        k[1](layer.rgb, layer.alpha, bg, res, 0, 0)
+        return res
+    k[1](layer.rgb, layer.alpha, bg, out, layer.y0, layer.x0)
+    return out
 
 
 def composite(layers: list[Layer], size: int, background) -> np.ndarray:
@@ -455,6 +712,8 @@ class _WorldState:
     ref_poses: list | None = None
     ref_layers: dict = field(default_factory=dict)
     bases: dict = field(default_factory=dict)
+    arrays: dict = field(default_factory=dict)
+    """id(part) -> its :class:`PartArrays` (the numba backend's moved-part renders)."""
 
 
 class LayeredRenderer:
@@ -509,6 +768,11 @@ class LayeredRenderer:
         return self._st.static[key]
 
     def _part_layer(self, part: Part, T: np.ndarray, K, c2w, size: int) -> Layer | None:
+        if self.cfg.backend == "numba":
+            pa = self._st.arrays.get(id(part))
+            if pa is None:
+                pa = self._st.arrays[id(part)] = PartArrays(part.gaussians)
+            return part_layer_numpy(pa, T, K, c2w, size)
         g = _transformed(part.gaussians, T)
         return _splat_layer(g, K, c2w, size, self.cfg.backend, _window(g, K, c2w, size))
 
@@ -571,8 +835,7 @@ class LayeredRenderer:
             cur = _crop(base, win)
             for ly in dyn:
                 over_into(cur, ly)
-            y0, x0, h, w = win
-            img[y0 : y0 + h, x0 : x0 + w] = to_image(cur, self.cfg.background)
+            to_image(cur, self.cfg.background, out=img)
         t["composite"] = time.perf_counter() - t0
         self.last_timings = t
         return img

@@ -637,10 +637,17 @@ def _get_numba_kernels():
     return _numba_kernels
 
 
+_PROJECTED = ("T", "means2d", "depths", "opacities", "colors", "normals")
+
+
 def _numba_prepare(proj: Projected, W, H, near, far):
     """Numpy float64 copies of the projected surfels, boxes and depth-ordered tile lists."""
-    names = ("T", "means2d", "depths", "opacities", "colors", "normals")
-    a = {k: np.ascontiguousarray(getattr(proj, k).detach().cpu().double().numpy()) for k in names}
+    a = {k: np.ascontiguousarray(getattr(proj, k).detach().cpu().double().numpy()) for k in _PROJECTED}
+    return _numba_prepare_arrays(a, W, H, near, far)
+
+
+def _numba_prepare_arrays(a: dict, W, H, near, far):
+    """:func:`_numba_prepare` on projected surfels given as contiguous float64 numpy arrays."""
     x0, x1, y0, y1, keep = _bboxes(a["T"], a["means2d"], a["depths"], a["opacities"], W, H, near, far)
     ids = np.flatnonzero(keep)
     order = ids[np.argsort(a["depths"][ids], kind="stable")]
@@ -651,8 +658,23 @@ def _numba_prepare(proj: Projected, W, H, near, far):
 
 
 def _numba_raster(proj: Projected, W, H, near, far, cap, write_pairs: bool):
+    return _numba_raster_prepared(_numba_prepare(proj, W, H, near, far), W, H, near, cap, write_pairs)
+
+
+def raster_projected(arrays: dict, width: int, height: int, near: float, far: float, cap: int = 256):
+    """Forward-only numba compositing of already projected surfels, without torch: ``arrays``
+    holds contiguous float64 numpy arrays named as :class:`Projected`'s fields (T (N,3,3),
+    means2d (N,2), depths, opacities (N,), colors, normals (N,3)), e.g. from a caller that
+    projects a few hundred moved surfels itself. Returns the (H, W, 10) float64 buffer of
+    :func:`render`'s numba path without background: rgb 0:3, alpha 3, depth 4, median depth 5,
+    normals 6:9, distortion 9."""
+    prepared = _numba_prepare_arrays(arrays, width, height, near, far)
+    return _numba_raster_prepared(prepared, width, height, near, cap, False)[0]
+
+
+def _numba_raster_prepared(prepared, W, H, near, cap, write_pairs: bool):
     raster = _get_numba_kernels()[1]
-    a, (x0, x1, y0, y1), offsets, lists, bound, n_tx = _numba_prepare(proj, W, H, near, far)
+    a, (x0, x1, y0, y1), offsets, lists, bound, n_tx = prepared
     out = np.zeros((H, W, 10))
     ncon = np.zeros((H, W), np.int64)
     vis = np.zeros(len(a["depths"]), np.bool_)
