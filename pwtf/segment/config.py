@@ -48,8 +48,8 @@ class SegmentConfig:
     and tracked, but a stray piece of the basket's label touched it, the two labels were merged
     and only the merged label's largest part (the basket) was kept. The click on bare table
     (nothing above it within ``point_max_distance``) stays an error. A candidate a click names by
-    its footprint (:func:`pwtf.segment.naming.nearest_candidate`) is extended by its floor
-    (:func:`pwtf.segment.proposals.add_floor`). Measured on default cucumber_basket_s0 (at
+    its footprint (:func:`pwtf.segment.naming.nearest_candidate`) and has none of itself over the
+    click (an open container) is extended by its floor (:func:`pwtf.segment.proposals.add_floor`). Measured on default cucumber_basket_s0 (at
     879208f): the basket's floor joined the table through a gap at a wall's foot, the local table
     surface was fitted onto it, and the basket candidate (its walls) lay 6.8 cm from the click in
     its middle; named by its footprint, the walls alone gave the twin's basket F@5mm 0.78, IoU

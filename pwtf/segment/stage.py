@@ -309,7 +309,9 @@ def grow_unmatched(
     * no candidate names it within ``point_max_distance`` (:func:`naming.nearest_candidate`):
       grow one from it (:func:`proposals.grow_from_point`) and append it to ``candidates``;
     * a candidate names it by its footprint (no vertex within ``naming.NEAR_VERTEX``, the click
-      inside it: a basket clicked in its middle): extend it by its floor (:func:`proposals.add_floor`).
+      inside it) and none of it lies over the click (:func:`open_over`: a basket clicked in its
+      middle, not a drum or a power strip clicked at its centre): extend it by its floor
+      (:func:`proposals.add_floor`).
 
     ``candidates`` change in place. Returns (name -> {candidate, how: 'grown' | 'enclosed',
     detail}, name -> why nothing was grown)."""
@@ -326,7 +328,8 @@ def grow_unmatched(
         if idx >= 0 and dist <= cfg.point_max_distance:
             cand = candidates[idx]
             vertex = float(np.linalg.norm(v[cand.vertices] - p, axis=1).min())
-            if dist == 0.0 and vertex > naming.NEAR_VERTEX:  # named by its footprint
+            if dist == 0.0 and vertex > naming.NEAR_VERTEX and open_over(p, v[cand.vertices]):
+                # Named by its footprint, and nothing of it over the click: an open container.
                 n = proposals.add_floor(cand, info, candidates, cfg)
                 detail = {"from": "footprint", "nearest_vertex_m": vertex, "floor_faces": n}
                 grown[name] = {"candidate": idx, "how": "enclosed", "detail": detail}
@@ -352,6 +355,14 @@ def grow_unmatched(
             stacklevel=2,
         )
     return grown, not_grown
+
+
+def open_over(point, vertices: np.ndarray, radius: float = 0.01) -> bool:
+    """Whether no vertex lies higher than ``point`` within ``radius`` of it in the table plane
+    (table frame, z up): the click is in an open container, not inside a solid object's top."""
+    p = np.asarray(point, float)
+    near = np.linalg.norm(vertices[:, :2] - p[:2], axis=1) < radius
+    return not bool((vertices[near, 2] > p[2]).any())
 
 
 def split_shared(

@@ -126,3 +126,13 @@ def test_a_basket_whose_floor_leaks_into_the_table_gets_its_floor_back():
     assert labelled[is_floor].all()  # all of the floor
     v = mesh.vertices
     assert not (labelled & ((v[:, 0] < 0.095) | (v[:, 0] > 0.325) | (np.abs(v[:, 1]) > 0.09))).any()
+
+
+def test_a_solid_object_named_by_its_footprint_gets_no_floor(mesh):
+    """The tall box clicked at its centre (4 cm from every vertex) is named by its footprint as
+    before, and, its top lying over the click, is left as it was."""
+    kw = dict(movable=["box"], points={"box": [0.09, 0.0, 0.04]}, **FAST)
+    old = segment(mesh, "x", None, SegmentConfig(point_grow=False, **kw))
+    new = segment(mesh, "x", None, SegmentConfig(**kw))
+    assert old.naming["box"]["distance_m"] == 0.0 and "enclosed" not in new.naming["box"]
+    assert np.array_equal(old.face_labels, new.face_labels)
