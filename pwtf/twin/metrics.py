@@ -39,6 +39,26 @@ def _occupancy(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
     return scene.compute_occupancy(o3c.Tensor(points.astype(np.float32))).numpy() > 0.5
 
 
+def true_solid(gt: trimesh.Trimesh, points: np.ndarray, voxel: float) -> tuple[np.ndarray, float, np.ndarray]:
+    """GROUND TRUTH: (occupancy of ``points``, volume m^3, centroid) of a true object whose surface
+    may be several closed bodies that overlap or touch (a power strip made of five boxes, a
+    basket of five panels). Ray parity over the whole mesh miscounts where bodies overlap or share
+    a face (unplug_charger_s0's strip: 10 % of its bounding grid wrong, 479 instead of 588 cm^3),
+    so each body is tested on its own and the results are united. Watertight bodies that do not
+    overlap (a charger's core and brick): their exact volumes and centres of mass, as for one
+    watertight body; otherwise those of the united voxels (``points`` on a grid of ``voxel``)."""
+    bodies = gt.split(only_watertight=False) if len(gt.faces) > 0 else []
+    if len(bodies) <= 1:
+        bodies = [gt]
+    occs = [_occupancy(b, points) for b in bodies]
+    occ = np.logical_or.reduce(occs)
+    if all(b.is_watertight for b in bodies) and sum(int(o.sum()) for o in occs) == int(occ.sum()):
+        vols = np.array([float(b.volume) for b in bodies])
+        coms = np.array([b.center_mass for b in bodies])
+        return occ, float(vols.sum()), (vols[:, None] * coms).sum(0) / vols.sum()
+    return occ, float(occ.sum()) * voxel**3, points[occ].mean(0) if occ.any() else np.asarray(gt.centroid)
+
+
 def object_meshes(twin_json) -> dict[str, dict]:
     """name -> {closed: closed mesh in the table frame (None for flat objects), surface: the
     segmented surface, com, volume_m3, flat} from a written twin folder."""
@@ -121,10 +141,8 @@ def twin_object_metrics(twin_json, world_json, voxel: float = 0.002, count: int 
         ghi = np.maximum(gt.bounds[1], closed.bounds[1]) + voxel
         axes = [np.arange(glo[i], ghi[i], voxel) + voxel / 2 for i in range(3)]
         pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-        occ_gt = _occupancy(gt, pts)
+        occ_gt, true_vol, true_c = true_solid(gt, pts, voxel)
         occ_pred = _occupancy(closed, pts)
-        true_vol = float(gt.volume) if gt.is_watertight else float(occ_gt.sum()) * voxel**3
-        true_c = gt.center_mass if gt.is_watertight else pts[occ_gt].mean(0)
         vol = float(ob["volume_m3"]) if ob["volume_m3"] else float(occ_pred.sum()) * voxel**3
         m.update(
             fscore_5mm=cm["fscore"],

@@ -10,7 +10,12 @@ Per object (from :func:`pwtf.segment.segment`):
   the surface (the bottom is closed against the table) and stays open where the surface is open
   (a basket's interior). Its voxel boundary, lightly smoothed, is the closed mesh.
 * **collision** — convex decomposition of the closed mesh (``coacd`` when installed, else
-  pybullet's V-HACD with a relaxed concavity; ``hull`` = one convex hull).
+  pybullet's V-HACD with a relaxed concavity; ``hull`` = one convex hull); a ``static`` object
+  collides as its closed mesh itself (a concave triangle mesh: V-HACD's hulls stand proud of it).
+* **standing on another object** — (a charger in its power strip) the stander's solid starts at
+  the support's top, the support's is filled up to there under it and empty above (a seat), and
+  the stander starts just clear of the support's collision mesh (:func:`support_of`,
+  :func:`stand_lift`).
 * **physics** — mass = solid volume x the object's density: the user's ``materials`` /
   ``densities`` entry for it (:mod:`pwtf.twin.materials`), else :attr:`ReconstructConfig.density`;
   friction from the config (never read from any ground truth).
@@ -163,6 +168,13 @@ class TwinBuildConfig:
     """V-HACD maximum concavity: 0.05 keeps a dozen hulls (the default 0.0025 gives ~60-80)."""
     vhacd_resolution: int = 50_000
     """V-HACD voxels."""
+    static_collision: str = "mesh"
+    """Collision of the ``static`` objects (which never move): 'mesh', the closed mesh itself as a
+    concave triangle mesh (pybullet allows one on a body of mass 0, like the background's), or
+    'hulls', the convex decomposition the movable objects get. V-HACD's hulls stand about a voxel
+    proud of the surface (unplug_charger_s0, a TSDF mesh of true depth: the power strip's one hull
+    2 mm above its top), so an object resting on a static one started inside it and was pushed
+    out at load (the charger: 5.6 mm)."""
     flat_lift_m: float = 0.0003
     """Flat objects (spills) are drawn this far above the table plane (visual only)."""
     clearance_m: float = 0.001
@@ -223,6 +235,11 @@ class TwinBuildConfig:
     """A support lower than this over the table plane is the table itself."""
     support_tolerance: float = 0.01
     """A support lies at most this far below where the object's seen surface stops."""
+    seat_margin: float = 0.004
+    """Above the floor of an object standing on another, the support's solid is emptied this far
+    beyond the stander's footprint as well (:func:`solid_from_surface` ``seat_margin``): a TSDF
+    rounds the concave corner where they meet into a fillet about one of its voxels wide, which
+    the stander's hulls would start inside."""
     views: GtTwinConfig = field(default_factory=GtTwinConfig)
     """Standard views (front/left/right/top) placement, shared with the ground-truth twin."""
 
@@ -231,6 +248,8 @@ class TwinBuildConfig:
             raise ValueError("twin voxel_m and density must be positive")
         if self.robot_crop_radius_m < 0 or self.robot_crop_min_height_m >= self.robot_crop_max_height_m:
             raise ValueError("twin robot_crop: needs radius >= 0 and min_height < max_height")
+        if self.static_collision not in ("mesh", "hulls"):
+            raise ValueError(f"unknown static_collision {self.static_collision!r} (mesh, hulls)")
         if self.decomposition not in ("auto", "coacd", "vhacd", "hull"):
             raise ValueError(f"unknown decomposition {self.decomposition!r} (auto, coacd, vhacd, hull)")
         from pwtf.twin.materials import validate
@@ -345,12 +364,19 @@ def solid_from_surface(
     smooth: int = 5,
     floor: float = 0.0,
     fill: list | tuple = (),
+    seat_margin: float = 0.0,
 ) -> Solid:
     """The solid under ``surface`` down to the table plane, by vertical ray parity (see module doc);
     ``floor`` > 0: down to that height over the plane instead (what the object stands on).
     ``fill``: (points (N,3) table frame, height) pairs: the columns under the points' footprint
-    (convex hull in the plane) are solid up to that height (the unseen top of a support under an
-    object standing on it: a power strip under its charger)."""
+    (convex hull in the plane) are solid up to that height and empty above it (the seat of an
+    object standing on this one: a power strip's unseen top under its charger is solid, and the
+    charger's lower rim, which the split between touching objects may have given to the strip,
+    is not part of the strip: the two solids would overlap and push each other apart at load).
+    The filled columns stay within the footprint of ``surface`` itself (not under a part of the
+    stander that overhangs the support's edge: the charger's cable); the emptied ones reach
+    ``seat_margin`` beyond the stander's footprint (the fillet a TSDF rounds into the concave
+    corner where the two meet)."""
     import open3d as o3d
     import open3d.core as o3c
 
@@ -370,7 +396,9 @@ def solid_from_surface(
     odd = sum((_count_up(scene, centres + jitter, d / np.linalg.norm(d)) % 2 == 1).astype(int) for d in dirs)
     occ = (odd >= 2).reshape(shape)
     for pts, height in fill:
-        occ |= _fill_columns(centres, shape, np.asarray(pts, float) @ Tinv[:3, :3].T + Tinv[:3, 3], height)
+        local = np.asarray(pts, float) @ Tinv[:3, :3].T + Tinv[:3, 3]
+        below, above = _fill_columns(centres, shape, local, height, v, seat_margin)
+        occ = (occ | below) & ~above
     lab, n = ndimage.label(occ)
     if n > 1:
         occ = lab == (np.bincount(lab.ravel())[1:].argmax() + 1)
@@ -378,21 +406,48 @@ def solid_from_surface(
     return Solid(occ, lo, voxel, T, solid_mesh(occ, lo, voxel, T, smooth))
 
 
-def _fill_columns(centres: np.ndarray, shape, pts: np.ndarray, height: float) -> np.ndarray:
-    """(shape) bool: voxel centres (plane frame) under ``height`` inside the convex hull of ``pts``'
-    footprint (plane frame)."""
+def _footprint(pts: np.ndarray, grow: float = 0.0):
+    """The convex hull of ``pts``' footprint (plane frame, x and y), grown by ``grow``, as a
+    matplotlib path; None when degenerate."""
     from matplotlib.path import Path as MPath
     from scipy.spatial import ConvexHull, QhullError
 
-    out = np.zeros(len(centres), bool)
-    if len(pts) >= 3:
-        try:
-            hull = MPath(pts[ConvexHull(pts[:, :2]).vertices, :2])
-        except QhullError:
-            return out.reshape(shape)
-        low = centres[:, 2] < height
-        out[low] = hull.contains_points(centres[low, :2])
-    return out.reshape(shape)
+    xy = np.asarray(pts, float)[:, :2]
+    if grow > 0 and len(xy):
+        a = np.linspace(0, 2 * np.pi, 16, endpoint=False)
+        xy = (xy[:, None, :] + grow * np.stack([np.cos(a), np.sin(a)], 1)[None]).reshape(-1, 2)
+    if len(xy) < 3:
+        return None
+    try:
+        return MPath(xy[ConvexHull(xy).vertices])
+    except QhullError:
+        return None
+
+
+def _fill_columns(
+    centres: np.ndarray,
+    shape,
+    pts: np.ndarray,
+    height: float,
+    within: np.ndarray | None = None,
+    margin: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Two (shape) bool arrays over the voxel centres (plane frame): those below ``height`` inside
+    the footprint of ``pts`` (plane frame; and inside the footprint of ``within``, the support's
+    own surface, when given: not under a part of the stander that overhangs the support's edge),
+    and those at or above ``height`` inside that footprint grown by ``margin``."""
+    foot, grown = _footprint(pts), _footprint(pts, margin)
+    own = _footprint(within) if within is not None and len(within) else None
+    low = centres[:, 2] < height
+    below = np.zeros(len(centres), bool)
+    above = np.zeros(len(centres), bool)
+    if foot is not None:
+        below[low] = foot.contains_points(centres[low, :2])
+        if own is not None:
+            below[low] &= own.contains_points(centres[low, :2])
+    if grown is not None:
+        above[~low] = grown.contains_points(centres[~low, :2])
+    return below.reshape(shape), above.reshape(shape)
 
 
 def solid_mesh(occ: np.ndarray, lo: np.ndarray, voxel: float, T: np.ndarray, smooth: int) -> trimesh.Trimesh:
@@ -531,9 +586,10 @@ def _f(v) -> str:
     return " ".join(f"{float(x):.6g}" for x in v)
 
 
-def object_urdf(name: str, mass: float, inertia: np.ndarray, rgba, children=()) -> str:
+def object_urdf(name: str, mass: float, inertia: np.ndarray, rgba, children=(), concave: bool = False) -> str:
     """One base link (visual.obj, collision.obj); ``children`` (from :func:`part_link`) each a link
-    on its joint, frames aligned with the base's."""
+    on its joint, frames aligned with the base's. ``concave``: the base's collision.obj is one
+    concave triangle mesh (a static object), not a set of convex hulls."""
     links, joints = [], []
     for ch in children:
         link, i = ch["link"], ch["inertia"]
@@ -572,7 +628,7 @@ def object_urdf(name: str, mass: float, inertia: np.ndarray, rgba, children=()) 
       <geometry><mesh filename="visual.obj" scale="1 1 1"/></geometry>
       <material name="{name}_colour"><color rgba="{_f(rgba)}"/></material>
     </visual>
-    <collision>
+    <collision{' concave="yes"' if concave else ""}>
       <geometry><mesh filename="collision.obj" scale="1 1 1"/></geometry>
     </collision>
   </link>
@@ -794,13 +850,48 @@ def crop_robot(
     return out, stats
 
 
+def obj_hulls(path: Path) -> list[np.ndarray]:
+    """The vertices of each object (``o`` group: one convex hull) of a collision OBJ."""
+    hulls: list[list] = [[]]
+    for line in Path(path).read_text().splitlines():
+        if line.startswith("o ") and hulls[-1]:
+            hulls.append([])
+        elif line.startswith("v "):
+            hulls[-1].append(line.split()[1:4])
+    return [np.asarray(h, float) for h in hulls if len(h) >= 4]
+
+
+def inside_hulls(points: np.ndarray, hulls: list[np.ndarray], margin: float = 0.0) -> np.ndarray:
+    """(N,) bool: ``points`` inside any of the convex ``hulls`` (vertex arrays) grown by ``margin``."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    out = np.zeros(len(points), bool)
+    for h in hulls:
+        try:
+            eq = ConvexHull(h).equations  # n . x + d <= 0 inside, n unit length
+        except (QhullError, ValueError):
+            continue
+        lo, hi = h.min(0) - margin, h.max(0) + margin
+        cand = np.nonzero(~out & np.all((points >= lo) & (points <= hi), 1))[0]
+        if len(cand):
+            out[cand] = (points[cand] @ eq[:, :3].T + eq[:, 3]).max(1) <= margin
+    return out
+
+
 def background_collision(
-    bg: trimesh.Trimesh, plane: Plane, object_meshes: list[trimesh.Trimesh], cfg: ReconstructConfig
+    bg: trimesh.Trimesh,
+    plane: Plane,
+    object_meshes: list[trimesh.Trimesh],
+    cfg: ReconstructConfig,
+    hulls: list[np.ndarray] = (),
 ) -> trimesh.Trimesh | None:
     """The background's parts above the table (static clutter) as one concave collision mesh, or
-    None. Faces within ``object_clearance`` of an object and connected parts smaller than
-    ``segment.min_candidate_faces`` are left out: TSDF crumbs at an object's rim would otherwise
-    sit inside its hulls and kick it at load."""
+    None. Faces within ``object_clearance`` of an object or of one of the movable objects'
+    convex ``hulls`` (table frame; they span what the closed mesh leaves open, a basket's
+    interior), and connected parts smaller than ``segment.min_candidate_faces`` are left out:
+    TSDF crumbs at an object's rim, or the floor of a basket its segmentation missed, would
+    otherwise sit inside its hulls and kick it at load (cucumber_basket_s0, default profile: the
+    basket's unsegmented floor, 2925 faces 2-10 mm high and 1-7 cm from its walls, threw it 258 mm)."""
     if len(bg.faces) == 0:
         return None
     keep = plane.height(bg.triangles_center) > cfg.segment.min_height
@@ -808,6 +899,9 @@ def background_collision(
         if keep.any():
             idx = np.nonzero(keep)[0]
             keep[idx[_distance(m, bg.triangles_center[idx]) < cfg.object_clearance]] = False
+    if len(hulls) and keep.any():
+        idx = np.nonzero(keep)[0]
+        keep[idx[inside_hulls(bg.triangles_center[idx], list(hulls), cfg.object_clearance)]] = False
     if keep.sum() < cfg.segment.min_candidate_faces:
         return None
     part = bg.submesh([np.nonzero(keep)[0]], append=True)
@@ -852,6 +946,11 @@ class BuiltObject:
     def flat(self) -> bool:
         return self.solid is None
 
+    def movable_body(self, cfg: TwinBuildConfig) -> bool:
+        """Whether it is a rigid body that moves in the twin (not flat, not ``static``, not a
+        named static part)."""
+        return not self.flat and self.name not in cfg.static and not self.part_of
+
 
 def _robot(robot: RobotSpec | None, cfg: ReconstructConfig) -> RobotSpec:
     if robot is not None:
@@ -889,7 +988,8 @@ def support_of(seg, k: int, cfg: ReconstructConfig) -> tuple[float, int]:
     seen surface stops above ``support_min_height`` (its lowest 1 %), the upward-facing scene faces
     that are not its own within ``support_ring`` of its footprint and within ``support_tolerance``
     of that level are what it stands on (a charger plugged into its power strip: the strip's top,
-    never seen under it); their median height is the floor of its solid. Returns (floor, the label
+    never seen under it); their median height, down to a multiple of ``voxel_m``, is the floor of
+    its solid. Returns (floor, the label
     most of those faces carry: 0 the background, j + 1 object j); (0.0, 0) on the table."""
     from scipy.spatial import cKDTree
 
@@ -917,7 +1017,34 @@ def support_of(seg, k: int, cfg: ReconstructConfig) -> tuple[float, int]:
     floor = float(np.median(h[ring]))
     if floor <= cfg.support_min_height:
         return 0.0, 0
+    # Down to a level of the voxel grid (the solids' grids start at the table plane): the
+    # stander's solid then starts exactly where the support's filled seat ends, not inside it.
+    floor = math.floor(floor / cfg.voxel_m + 1e-6) * cfg.voxel_m
     return floor, int(np.bincount(seg.face_labels[ring]).argmax())
+
+
+def stand_lift(hv: np.ndarray, support: trimesh.Trimesh, plane: Plane, cfg: TwinBuildConfig) -> float:
+    """How far to raise an object whose collision vertices are ``hv`` (table frame) so that each
+    lies ``clearance_m`` above the top of the ``support``'s collision mesh straight below it
+    (rays cast down from ``support_tolerance`` above each vertex: a support reaching higher than
+    that over a vertex is not what it stands on there). 0 when nothing of the support is below."""
+    import open3d as o3d
+    import open3d.core as o3c
+
+    if len(hv) == 0 or len(support.faces) == 0:
+        return 0.0
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3c.Tensor(np.asarray(support.vertices, np.float32)), o3c.Tensor(np.asarray(support.faces, np.uint32))
+    )
+    start = np.asarray(hv, float) + cfg.support_tolerance * plane.normal
+    rays = np.concatenate([start, np.broadcast_to(-plane.normal, start.shape)], 1).astype(np.float32)
+    t = scene.cast_rays(o3c.Tensor(rays))["t_hit"].numpy()
+    hit = np.isfinite(t)
+    if not hit.any():
+        return 0.0
+    need = cfg.clearance_m + cfg.support_tolerance - t[hit]  # support top over each vertex + clearance
+    return float(max(0.0, need.max()))
 
 
 def _flat_object(c, surface: trimesh.Trimesh, plane: Plane, out_dir: Path, cfg: ReconstructConfig):
@@ -1044,7 +1171,7 @@ def build_twin(
             (seg.object_mesh(j).vertices, f) for j, (f, lab) in enumerate(supports) if lab == k + 1 and f > 0
         ]
         solid = solid_from_surface(
-            surface, seg.plane, cfg.voxel_m, cfg.smooth_iterations, supports[k][0], fill
+            surface, seg.plane, cfg.voxel_m, cfg.smooth_iterations, supports[k][0], fill, cfg.seat_margin
         )
         if solid.volume <= 0 or len(solid.mesh.faces) == 0:
             raise StageError(
@@ -1073,7 +1200,11 @@ def build_twin(
         local.apply_translation(-com)
         local.export(d / "visual.obj")
         own_surface.export(d / "surface.ply")
-        method, hulls = decompose(d / "visual.obj", d / "collision.obj", cfg)
+        if c.name in cfg.static and cfg.static_collision == "mesh":
+            local.export(d / "collision.obj")
+            method, hulls = "mesh", 0
+        else:
+            method, hulls = decompose(d / "visual.obj", d / "collision.obj", cfg)
         mass = max(cfg.min_mass, body.volume * density)
         inertia = voxel_inertia(body, com, mass)
         children, joints, links, hv_parts, part_frames = [], [], {}, [], []
@@ -1097,7 +1228,7 @@ def build_twin(
             )
             links[jr.link] = jr.link
         (d / f"{slug(c.name)}.urdf").write_text(
-            object_urdf(slug(c.name), mass, inertia, _rgba(surface), children)
+            object_urdf(slug(c.name), mass, inertia, _rgba(surface), children, concave=method == "mesh")
         )
         hv = np.concatenate([obj_vertices(d / "collision.obj") + com, *hv_parts])
         lift = max(0.0, cfg.clearance_m - float(seg.plane.height(hv).min())) if len(hv) else cfg.clearance_m
@@ -1139,6 +1270,23 @@ def build_twin(
             built.append(pb)
             object_meshes.append(part.mesh)
             stats["objects"][pname] = st
+    # An object standing on another starts just clear of the support's collision shape, not of
+    # the table plane (which its hulls are far above).
+    by_name = {b.name: b for b in built}
+    for k, (floor, lab) in enumerate(supports):
+        if floor <= 0 or not 0 < lab <= len(seg.objects) or seg.objects[k].name in cfg.static:
+            continue
+        b, under = by_name[seg.objects[k].name], by_name[seg.objects[lab - 1].name]
+        if b.flat or under.flat:
+            continue
+        support = trimesh.load(
+            out_dir / "objects" / slug(under.name) / "collision.obj", force="mesh", process=False
+        )
+        support.apply_translation(under.com)
+        hv = obj_vertices(out_dir / "objects" / slug(b.name) / "collision.obj") + b.com
+        lift = max(float(stats["objects"][b.name]["lift_m"]), stand_lift(hv, support, seg.plane, cfg))
+        b.pose = Pose([float(x) for x in b.com + lift * seg.plane.normal], [0.0, 0.0, 0.0, 1.0])
+        stats["objects"][b.name].update(lift_m=lift, stands_on=under.name)
     # Background: patched mesh as visual; a table box plus the parts above the table as collision.
     robot = _robot(robot, cfg)
     mount = np.asarray(robot.base_pose.position, float)
@@ -1147,7 +1295,13 @@ def build_twin(
     bdir.mkdir()
     bg.export(bdir / "visual.obj")
     bg.export(bdir / "background.ply")
-    collision = background_collision(bg, seg.plane, object_meshes, cfg)
+    hulls = []  # the movable objects' hulls where they start
+    for b in built:
+        if b.movable_body(cfg):
+            hulls += [
+                h + b.pose.position for h in obj_hulls(out_dir / "objects" / slug(b.name) / "collision.obj")
+            ]
+    collision = background_collision(bg, seg.plane, object_meshes, cfg, hulls)
     has_mesh = collision is not None
     if has_mesh:
         collision.export(bdir / "collision.obj")
@@ -1337,6 +1491,7 @@ def object_metrics(seg: Segmentation, built: list[BuiltObject], world_json, voxe
     """Per object against the true surface: F-score@5 mm (closed mesh and segmented surface),
     volumetric IoU (objects above 4 cm), centroid error, volume error."""
     from pwtf.mesh.metrics import surface_metrics
+    from pwtf.twin.metrics import true_solid
 
     out = {}
     for k, b in enumerate(built):
@@ -1363,10 +1518,8 @@ def object_metrics(seg: Segmentation, built: list[BuiltObject], world_json, voxe
         ghi = np.maximum(gt.bounds[1], b.solid.mesh.bounds[1]) + voxel
         axes = [np.arange(glo[i], ghi[i], voxel) + voxel / 2 for i in range(3)]
         pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-        occ_gt = _occupancy(gt, pts)
+        occ_gt, true_vol, true_c = true_solid(gt, pts, voxel)
         occ_pred = _occupancy(b.solid.mesh, pts)
-        true_vol = float(gt.volume) if gt.is_watertight else float(occ_gt.sum()) * voxel**3
-        true_c = gt.center_mass if gt.is_watertight else pts[occ_gt].mean(0)
         m = {
             "fscore_5mm": closed["fscore"],
             "chamfer_mm": closed["chamfer_mm"],
