@@ -175,6 +175,12 @@ class TwinBuildConfig:
     proud of the surface (unplug_charger_s0, a TSDF mesh of true depth: the power strip's one hull
     2 mm above its top), so an object resting on a static one started inside it and was pushed
     out at load (the charger: 5.6 mm)."""
+    static_collision_faces: int = 1000
+    """With ``static_collision: mesh``, the concave collision mesh is decimated (quadric, open3d) to
+    at most this many faces (0: the full mesh). A movable object resting in a dense concave mesh is
+    slow to simulate: ci unplug_charger_s1's charger on its 49,800-face power strip took 1.0 s of
+    CPU per rollout, 29 ms at 1,000 faces, 20 ms at 500, 14 ms on one convex hull. 1,000 keeps the
+    seat: the charger test of tests/twin/test_twin_standing.py settles 0.23 mm (1.77 mm at 500)."""
     flat_lift_m: float = 0.0003
     """Flat objects (spills) are drawn this far above the table plane (visual only)."""
     clearance_m: float = 0.001
@@ -248,6 +254,8 @@ class TwinBuildConfig:
             raise ValueError("twin voxel_m and density must be positive")
         if self.robot_crop_radius_m < 0 or self.robot_crop_min_height_m >= self.robot_crop_max_height_m:
             raise ValueError("twin robot_crop: needs radius >= 0 and min_height < max_height")
+        if self.static_collision_faces < 0:
+            raise ValueError(f"static_collision_faces must be >= 0, not {self.static_collision_faces}")
         if self.static_collision not in ("mesh", "hulls"):
             raise ValueError(f"unknown static_collision {self.static_collision!r} (mesh, hulls)")
         if self.decomposition not in ("auto", "coacd", "vhacd", "hull"):
@@ -878,6 +886,21 @@ def inside_hulls(points: np.ndarray, hulls: list[np.ndarray], margin: float = 0.
     return out
 
 
+def decimate(mesh: trimesh.Trimesh, max_faces: int) -> trimesh.Trimesh:
+    """``mesh`` with at most ``max_faces`` faces (quadric decimation; ``mesh`` itself when it has
+    no more, or ``max_faces`` is 0)."""
+    if max_faces <= 0 or len(mesh.faces) <= max_faces:
+        return mesh
+    import open3d as o3d
+
+    om = o3d.geometry.TriangleMesh(
+        o3d.utility.Vector3dVector(np.asarray(mesh.vertices, float)),
+        o3d.utility.Vector3iVector(np.asarray(mesh.faces, np.int32)),
+    )
+    small = om.simplify_quadric_decimation(target_number_of_triangles=int(max_faces))
+    return trimesh.Trimesh(np.asarray(small.vertices), np.asarray(small.triangles), process=True)
+
+
 def background_collision(
     bg: trimesh.Trimesh,
     plane: Plane,
@@ -1201,7 +1224,7 @@ def build_twin(
         local.export(d / "visual.obj")
         own_surface.export(d / "surface.ply")
         if c.name in cfg.static and cfg.static_collision == "mesh":
-            local.export(d / "collision.obj")
+            decimate(local, cfg.static_collision_faces).export(d / "collision.obj")
             method, hulls = "mesh", 0
         else:
             method, hulls = decompose(d / "visual.obj", d / "collision.obj", cfg)

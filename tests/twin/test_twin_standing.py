@@ -74,6 +74,9 @@ def test_a_charger_on_its_static_strip_settles_where_it_was_seen(tmp_path):
     assert stats["objects"]["charger"]["lift_m"] < 0.002
     assert stats["objects"]["charger"]["stands_on"] == "power_strip"
     assert stats["objects"]["power_strip"]["decomposition"] == "mesh"
+    # ... decimated: a charger resting in a dense concave mesh made a rollout 70x slower.
+    strip_collision = trimesh.load(tmp_path / "objects" / "power_strip" / "collision.obj", force="mesh")
+    assert len(strip_collision.faces) <= cfg.static_collision_faces
     strip = next(b for b in built if b.name == "power_strip")
     charger = next(b for b in built if b.name == "charger")
     # The strip's solid stops at its top under the charger (and a little around it).
