@@ -8,6 +8,7 @@ import numpy as np
 import pybullet as p
 import pytest
 import trimesh
+from heightfield_mesh import topdown_scan as topdown_scan_of
 
 from pwtf import schemas
 from pwtf.segment import SegmentConfig
@@ -21,30 +22,7 @@ from pwtf.twin.load import load
 def heightfield_scan(world_json, name: str, spacing: float = 0.002, noise: float = 0.0005) -> trimesh.Trimesh:
     """What a top-down TSDF scan of the table with ``name`` on it sees: one connected height field
     (no overhangs, nothing under the key caps), with a little noise, vertex-coloured."""
-    import open3d as o3d
-    import open3d.core as o3c
-
-    obj = true_surface(world_json, name)
-    lo, hi = obj.bounds[0][:2] - 0.08, obj.bounds[1][:2] + 0.08
-    xs, ys = np.arange(lo[0], hi[0], spacing), np.arange(lo[1], hi[1], spacing)
-    gx, gy = np.meshgrid(xs, ys, indexing="ij")
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3c.Tensor(np.asarray(obj.vertices, np.float32)), o3c.Tensor(np.asarray(obj.faces, np.uint32))
-    )
-    rays = np.stack(
-        [gx.ravel(), gy.ravel(), np.full(gx.size, 1.0), *np.zeros((2, gx.size)), -np.ones(gx.size)], 1
-    )
-    t = scene.cast_rays(o3c.Tensor(rays.astype(np.float32)))["t_hit"].numpy()
-    z = np.where(np.isfinite(t), 1.0 - t, 0.0)
-    rng = np.random.default_rng(0)
-    verts = np.stack([gx.ravel(), gy.ravel(), z + rng.normal(0, noise, z.shape)], 1)
-    nx, ny = gx.shape
-    a = (np.arange(nx - 1)[:, None] * ny + np.arange(ny - 1)[None, :]).ravel()
-    faces = np.concatenate([np.stack([a, a + ny, a + ny + 1], 1), np.stack([a, a + ny + 1, a + 1], 1)])
-    rgb = np.where((z > 0.002)[:, None], [50, 50, 60], [170, 170, 160]) + rng.normal(0, 4, (len(z), 3))
-    colours = np.c_[np.clip(rgb, 0, 255), np.full(len(z), 255)].astype(np.uint8)
-    return trimesh.Trimesh(verts, faces, vertex_colors=colours, process=False)
+    return topdown_scan_of(true_surface(world_json, name), 0.08, (50, 50, 60), spacing, noise)
 
 
 KEY_RGB = np.array([230, 200, 40])
