@@ -79,12 +79,17 @@ def episode_row(ws: Path, scene: str, method: str) -> dict | None:
 
 def runner_times(logs: list[Path]) -> dict[str, dict]:
     out: dict[str, dict] = {}
-    pat = re.compile(r"^END (\S+) rc=(-?\d+) wall=(\d+)s.*?commit=(\S+)")
+    pat = re.compile(r"^END (\S+) rc=(-?\d+) wall=(\d+)s(?: stages=(\S+))?.*?commit=(\S+)")
     for log in logs:
         for line in Path(log).read_text().splitlines():
             m = pat.match(line)
             if m:
-                out[m.group(1)] = {"rc": int(m.group(2)), "wall": int(m.group(3)), "commit": m.group(4)}
+                out[m.group(1)] = {
+                    "rc": int(m.group(2)),
+                    "wall": int(m.group(3)),
+                    "stages": m.group(4) or "",
+                    "commit": m.group(5),
+                }
     return out
 
 
@@ -157,7 +162,8 @@ def table(workspaces: list[Path], method: str, times: dict[str, dict]) -> tuple[
         why = []
         for s in absent:
             t = times.get(s)
-            why.append(f"{s} (repro rc={t['rc']})" if t else s)
+            tried = t and any(k in t["stages"] for k in ("plan", "score"))
+            why.append(f"{s} (plan/score repro rc={t['rc']})" if tried else s)
         lines.append(f"No episode ({len(absent)}): " + ", ".join(why) + ".")
     return "\n".join(lines) + "\n", summary
 
