@@ -81,6 +81,7 @@ def bench_one(W: int, H: int, n: int, repeat: int, cuda: bool) -> dict:
     res["torch fwd"] = timed(lambda: fwd("torch"), repeat)
     res["torch fwd+bwd"] = timed(lambda: fwd_bwd("torch"), repeat)
     res["numba fwd"] = timed(lambda: fwd("numba"), repeat)
+    res["numba fwd+bwd"] = timed(lambda: fwd_bwd("numba"), repeat)  # the fit's CPU path
     if cuda:
         try:
             gc = g.to("cuda")
@@ -121,6 +122,7 @@ def main(argv=None) -> int:
         for i, what in enumerate(("wall", "cpu")):
             print(
                 f"  {what}: numba fwd {r['torch fwd'][i] / r['numba fwd'][i]:.1f}x faster than torch fwd; "
+                f"numba fwd+bwd {r['torch fwd+bwd'][i] / r['numba fwd+bwd'][i]:.1f}x faster than torch fwd+bwd; "
                 f"torch fwd+bwd / fwd = {r['torch fwd+bwd'][i] / r['torch fwd'][i]:.1f}; "
                 f"numpy argsort {r['sort torch'][i] / r['sort numpy'][i]:.1f}x faster than torch.argsort"
             )
