@@ -395,19 +395,9 @@ def _splat_layer(g, K, c2w, size: int, backend: str, window=None) -> Layer | Non
 
 def _window(g, K, c2w, size: int, margin: float = 3.0) -> tuple[int, int, int, int]:
     """Image box (y0, x0, h, w) that holds every surfel of ``g`` (3 sigma + 2 px)."""
-    m = g.means.detach().numpy().astype(np.float64)
-    w2c = np.linalg.inv(np.asarray(c2w, float))
-    xc = m @ w2c[:3, :3].T + w2c[:3, 3]
-    front = xc[:, 2] > NEAR
-    if not front.any():
-        return (0, 0, 0, 0)
-    xc = xc[front]
-    uv = xc[:, :2] / xc[:, 2:3] * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
-    r = margin * float(np.exp(g.log_scales.detach().numpy().max())) * K[0, 0] / xc[:, 2].min() + 2
-    x0, y0 = np.floor(uv.min(0) - r).astype(int)
-    x1, y1 = np.ceil(uv.max(0) + r).astype(int)
-    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, size), min(y1, size)
-    return (int(y0), int(x0), int(y1 - y0), int(x1 - x0))
+    means = g.means.detach().numpy().astype(np.float64)
+    max_scale = float(np.exp(g.log_scales.detach().numpy().max()))
+    return _window_of(means, max_scale, K, c2w, size, margin)
 
 
 def hide_all_but_gripper(tw) -> None:
