@@ -417,9 +417,12 @@ def _check_layout(
             raise StageError(
                 STAGE,
                 f"world.json is of another scene: '{o.name}' is {d * 100:.1f} cm from where the twin has "
-                f"it (tolerance {cfg.pose_tolerance_m * 100:.1f} cm)",
+                f"it (tolerance {cfg.pose_tolerance_m * 100:.1f} cm), or the twin's '{t.name}' is "
+                "reconstructed that far off",
                 world_json,
-                "pass the ground truth of the scene the twin was built from",
+                "pass the ground truth of the scene the twin was built from; if it is that scene, "
+                "check the object's centroid error in twin_metrics (a badly segmented object) or "
+                "raise score.pose_tolerance_m",
             )
     if twin.source == "ground_truth":
         stale = stale_gt_twin(world, twin, names, cfg.gt_twin_tolerance_m, cfg.gt_twin_tolerance_rad)

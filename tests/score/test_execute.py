@@ -115,8 +115,10 @@ def test_world_of_another_scene_is_a_clear_error(spacebar_twin, episodes, tmp_pa
     kb["pose"]["position"][0] += 0.2
     (tmp_path / "moved").mkdir()
     (tmp_path / "moved" / "world.json").write_text(json.dumps(moved))
-    with pytest.raises(StageError, match="another scene: 'keyboard' is 20.0 cm"):
+    with pytest.raises(StageError, match="another scene: 'keyboard' is 20.0 cm") as err:
         execute_in_world(tmp_path / "moved" / "world.json", episodes["good"], ScoreConfig(**FAST))
+    # The same scene with a badly reconstructed object reads the same: the fix says where to look.
+    assert "reconstructed that far off" in str(err.value) and "twin_metrics" in str(err.value)
 
     other = dict(data, task="cucumber_basket", instruction="Put the green cucumber into the basket")
     (tmp_path / "other").mkdir()
