@@ -27,6 +27,21 @@ def _candidate(mesh, faces, index, name, role) -> Candidate:
     )
 
 
+def build_and_settle(seg: Segmentation, cfg, out_dir, scene: str, name: str):
+    """Build the twin of ``seg``, load it, and return ``name``'s settling at load (mm), the built
+    objects and the build stats."""
+    from pwtf import schemas
+    from pwtf.twin.load import load
+
+    twin, built, stats = R.build_twin(seg, None, out_dir, scene, cfg)
+    schemas.save(out_dir / "twin.json", twin)
+    tw = load(out_dir / "twin.json")
+    try:
+        return tw.settle_stats["displacement_mm"][name], built, stats
+    finally:
+        tw.close()
+
+
 def charger_on_strip(rim: float) -> Segmentation:
     """The segmentation of a height field with the charger on the strip; the charger's walls up to
     ``rim`` above the strip's top are labelled as the strip (the split between touching objects
@@ -54,19 +69,9 @@ def test_a_charger_on_its_static_strip_settles_where_it_was_seen(tmp_path):
     """unplug_charger_s0 (TSDF of true depth): the strip's one V-HACD hull stood 2 mm proud of its
     top and the split had given the strip the charger's lower rim, so the charger started 5.6 mm
     inside the strip and was pushed up by that much at load (the default twin: 6.8 mm)."""
-    from pwtf.twin.load import load
-
     seg = charger_on_strip(0.004)
     cfg = R.ReconstructConfig(static=["power_strip"], decomposition="vhacd")
-    twin, built, stats = R.build_twin(seg, None, tmp_path, "charger_test", cfg)
-    from pwtf import schemas
-
-    schemas.save(tmp_path / "twin.json", twin)
-    tw = load(tmp_path / "twin.json")
-    try:
-        settle = tw.settle_stats["displacement_mm"]["charger"]
-    finally:
-        tw.close()
+    settle, built, stats = build_and_settle(seg, cfg, tmp_path, "charger_test", "charger")
     print(f"\ncharger settles {settle:.2f} mm, lift {stats['objects']['charger']['lift_m'] * 1000:.2f} mm")
     # Before: 5.1 mm, pushed out of the strip's hull (lift 0); now 0.06 mm (lift 1.3 mm).
     assert settle < 1.0, settle
@@ -166,8 +171,6 @@ def test_a_basket_floor_left_in_the_background_does_not_kick_the_basket(tmp_path
     stayed in the background's collision mesh (faces 1-7 cm from the basket's walls, so not
     dropped as crumbs at its rim), inside the basket's hulls: the basket was thrown 258 mm at load.
     Background faces inside a movable object's hulls are not background collision."""
-    from pwtf import schemas
-    from pwtf.twin.load import load
 
     rim = [
         (0.55, 0.75, -0.06, -0.05, 0.05),
@@ -186,13 +189,7 @@ def test_a_basket_floor_left_in_the_background_does_not_kick_the_basket(tmp_path
     plane = Plane(np.array([0.0, 0.0, 1.0]), 0.0)
     seg = Segmentation(mesh, plane, [basket], [basket], labels, vlabels)
     cfg = R.ReconstructConfig(decomposition="hull")
-    twin, _, stats = R.build_twin(seg, None, tmp_path, "basket_test", cfg)
-    schemas.save(tmp_path / "twin.json", twin)
-    tw = load(tmp_path / "twin.json")
-    try:
-        settle = tw.settle_stats["displacement_mm"]["basket"]
-    finally:
-        tw.close()
+    settle, _, stats = build_and_settle(seg, cfg, tmp_path, "basket_test", "basket")
     print(
         f"\nbasket settles {settle:.2f} mm; background collision faces {stats.get('background_collision_faces', 0)}"
     )
