@@ -29,3 +29,61 @@ def world_surface(world_json) -> trimesh.Trimesh:
     world = schemas.load(world_json, schemas.World, "mesh")
     parts = [object_surface(world_json.parent, o) for o in world.objects]
     return trimesh.util.concatenate([m for m in parts if m is not None])
+
+
+def _origin(el) -> np.ndarray:
+    """4x4 transform of a URDF ``<origin xyz rpy>`` element (identity when absent)."""
+    T = np.eye(4)
+    if el is None:
+        return T
+    rpy = [float(v) for v in el.get("rpy", "0 0 0").split()]
+    T[:3, :3] = trimesh.transformations.euler_matrix(*rpy, axes="sxyz")[:3, :3]
+    T[:3, 3] = [float(v) for v in el.get("xyz", "0 0 0").split()]
+    return T
+
+
+def visual_bodies(world_dir, obj: schemas.WorldObject) -> list[trimesh.Trimesh]:
+    """One world object's true *visual* geometry (what it looks like, what a scan sees), posed in
+    the table frame: the closed bodies of every link's visual meshes, each link placed by its
+    joint chain at zero joint displacement (a spacebar at rest). Empty when the URDF has no
+    visual mesh. The world's ``mesh`` (:func:`object_surface`) may instead be a simplification
+    the physics collides with (a drum stick's or a shoe's convex hull, a cup closed at its rim)."""
+    import xml.etree.ElementTree as ET
+
+    import pybullet as p
+
+    urdf = Path(world_dir) / obj.urdf
+    root = ET.parse(urdf).getroot()
+    parent_of = {}
+    for j in root.iter("joint"):
+        parent_of[j.find("child").get("link")] = (j.find("parent").get("link"), _origin(j.find("origin")))
+
+    def link_T(name: str, depth: int = 0) -> np.ndarray:
+        if name not in parent_of or depth > 64:
+            return np.eye(4)
+        parent, T = parent_of[name]
+        return link_T(parent, depth + 1) @ T
+
+    W = np.eye(4)
+    W[:3, :3] = np.array(p.getMatrixFromQuaternion(obj.pose.quaternion)).reshape(3, 3)
+    W[:3, 3] = obj.pose.position
+    out = []
+    for link in root.iter("link"):
+        for vis in link.iter("visual"):
+            mf = vis.find("geometry/mesh")
+            if mf is None:
+                continue
+            m = trimesh.load(urdf.parent / mf.get("filename"), force="mesh")
+            m = trimesh.Trimesh(np.asarray(m.vertices), np.asarray(m.faces))
+            m.merge_vertices(merge_tex=True, merge_norm=True)  # a textured OBJ splits at UV seams
+            scale = [float(v) for v in mf.get("scale", "1 1 1").split()]
+            m.apply_scale(scale)
+            m.apply_transform(W @ link_T(link.get("name")) @ _origin(vis.find("origin")))
+            out += [b for b in m.split(only_watertight=False) if len(b.faces)]
+    return out
+
+
+def object_visual(world_dir, obj: schemas.WorldObject) -> trimesh.Trimesh | None:
+    """:func:`visual_bodies` as one mesh (its bodies disjoint in connectivity), None if none."""
+    bodies = visual_bodies(world_dir, obj)
+    return trimesh.util.concatenate(bodies) if bodies else None

@@ -2,10 +2,12 @@
 reader of ground truth about the twin's objects).
 
 Per object: F-score at 5 mm of its closed mesh (and of its segmented, open surface) against the
-true surface, volumetric IoU against the watertight true object (objects larger than 4 cm),
+true object's surface, volumetric IoU against the watertight true object (objects larger than 4 cm),
 centroid error (mm), volume error (%), the twin's mass against the world's (movable objects), and
 the settling displacement (mm) when the twin is loaded with the Franka (the twin's own property,
-reported here beside the rest). A part cut out as a jointed link (a spacebar) counts with its
+reported here beside the rest). "True object" is its visual geometry by default (what it looks
+like and what a scan sees; :func:`true_reference`), not the simplification some synthetic assets
+collide with. A part cut out as a jointed link (a spacebar) counts with its
 object; a named static part (twin.build.parts: a xylophone's bar, its own body) is measured on
 its own against the true part of that name, and its object without it.
 """
@@ -46,10 +48,21 @@ def true_solid(gt: trimesh.Trimesh, points: np.ndarray, voxel: float) -> tuple[n
     a face (unplug_charger_s0's strip: 10 % of its bounding grid wrong, 479 instead of 588 cm^3),
     so each body is tested on its own and the results are united. Watertight bodies that do not
     overlap (a charger's core and brick): their exact volumes and centres of mass, as for one
-    watertight body; otherwise those of the united voxels (``points`` on a grid of ``voxel``)."""
+    watertight body; otherwise those of the united voxels (``points`` on a grid of ``voxel``).
+    Open pieces (where touching bodies share vertices: a cup's wall on its floor, a sponge's pad
+    on its foam) are put together: a closed body with volume (the cup's floor) counts, faces
+    doubled at an interface (the sponge's) do not."""
     bodies = gt.split(only_watertight=False) if len(gt.faces) > 0 else []
     if len(bodies) <= 1:
         bodies = [gt]
+    else:  # pieces of touching bodies that share vertices (a cup's floor under its wall)
+        bodies, rest = [b for b in bodies if b.is_watertight], [b for b in bodies if not b.is_watertight]
+        if rest:  # together: one closed body, or faces doubled where two bodies touch (no volume)
+            rest = trimesh.util.concatenate(rest)
+            rest.merge_vertices()
+            solid = sum(float(b.volume) for b in bodies)
+            if not bodies or (rest.is_watertight and abs(float(rest.volume)) > 1e-3 * solid):
+                bodies.append(rest)
     occs = [_occupancy(b, points) for b in bodies]
     occ = np.logical_or.reduce(occs)
     if all(b.is_watertight for b in bodies) and sum(int(o.sum()) for o in occs) == int(occ.sum()):
@@ -57,6 +70,33 @@ def true_solid(gt: trimesh.Trimesh, points: np.ndarray, voxel: float) -> tuple[n
         coms = np.array([b.center_mass for b in bodies])
         return occ, float(vols.sum()), (vols[:, None] * coms).sum(0) / vols.sum()
     return occ, float(occ.sum()) * voxel**3, points[occ].mean(0) if occ.any() else np.asarray(gt.centroid)
+
+
+REFERENCES = ("visual", "surface")
+"""What a twin object is measured against: ``visual`` (default), the true object as it looks and
+as a scan sees it (its URDF's visual meshes, :func:`pwtf.mesh.ground_truth.visual_bodies`);
+``surface``, the world's ``mesh`` of it, which for some synthetic assets is the simplification
+the physics collides with (the drum stick's and the shoes' convex hulls, the cup closed at its
+rim, the charger without its cable, the pot without its plant, the keyboard without its caps)."""
+
+
+def true_reference(world_json, name: str, reference: str = "visual") -> tuple[trimesh.Trimesh | None, str]:
+    """GROUND TRUTH: (the true object ``name`` in the table frame, the reference used) for
+    ``reference`` in :data:`REFERENCES`; ``visual`` falls back to ``surface`` for an object whose
+    URDF has no visual mesh. (None, reference) when the world has no object of that name."""
+    from pwtf.mesh.ground_truth import object_visual
+
+    if reference not in REFERENCES:
+        raise StageError(STAGE, f"unknown metric reference {reference!r}", fix=f"use one of {REFERENCES}")
+    if reference == "visual":
+        world = schemas.load(world_json, schemas.World, stage=STAGE)
+        o = next((o for o in world.objects if o.name == name), None)
+        if o is None:
+            return None, reference
+        vis = object_visual(Path(world_json).parent, o)
+        if vis is not None:
+            return vis, "visual"
+    return true_surface(world_json, name), "surface"
 
 
 def object_meshes(twin_json) -> dict[str, dict]:
@@ -108,19 +148,24 @@ def true_masses(world_json) -> dict[str, float]:
     return {o.name: float(o.physics.mass) for o in world.objects if o.kind != "static" and o.physics.mass > 0}
 
 
-def twin_object_metrics(twin_json, world_json, voxel: float = 0.002, count: int = 20_000) -> dict:
+def twin_object_metrics(
+    twin_json, world_json, voxel: float = 0.002, count: int = 20_000, reference: str = "visual"
+) -> dict:
+    """Per twin object: F-score@5 mm, IoU, centroid and volume errors, mass ratio against the
+    true object (``reference``: :data:`REFERENCES`; each object's ``reference`` says which)."""
     from pwtf.mesh.metrics import surface_metrics
 
     out = {}
     masses = true_masses(world_json)
     for name, ob in object_meshes(twin_json).items():
-        gt = true_surface(world_json, name)
+        gt, used = true_reference(world_json, name, reference)
         if gt is None:
             out[name] = {"note": "no ground-truth object of this name"}
             continue
         lo, hi = gt.bounds[0] - 0.03, gt.bounds[1] + 0.03
         seg_m = surface_metrics(ob["surface"], gt, (lo, hi), count=count)
         m = {
+            "reference": used,
             "fscore_5mm_segmented_surface": seg_m["fscore"],
             "precision_segmented_surface": seg_m["precision"],
             "recall_segmented_surface": seg_m["recall"],
@@ -192,14 +237,15 @@ def against_targets(objects: dict, settle: dict, roles: dict[str, str]) -> dict:
     return out
 
 
-def main(twin_json, world_json, out_dir) -> dict:
-    """metrics.json of one twin: per object, settling and the targets."""
+def main(twin_json, world_json, out_dir, reference: str = "visual") -> dict:
+    """metrics.json of one twin: per object, settling and the targets, against ``reference``
+    (:data:`REFERENCES`; written as ``reference``, and per object where an object fell back)."""
     from pwtf.io import atomic_path, write_json
 
     t0 = time.perf_counter()
     twin_json = Path(twin_json)
     twin = schemas.load(twin_json, schemas.Twin, stage=STAGE)
-    objects = twin_object_metrics(twin_json, world_json)
+    objects = twin_object_metrics(twin_json, world_json, reference=reference)
     settle = settle_displacements(twin_json)
     for name, m in objects.items():
         if name in settle.get("displacement_mm", {}):
@@ -208,6 +254,7 @@ def main(twin_json, world_json, out_dir) -> dict:
     metrics = {
         "scene": twin.scene,
         "source": twin.source,
+        "reference": reference,
         "objects": objects,
         "settle": settle,
         "targets": against_targets(objects, settle, roles),

@@ -58,7 +58,6 @@ from pwtf import schemas
 from pwtf.io import StageError, atomic_path, write_json
 from pwtf.schemas import Pose, RobotSpec, Twin, TwinObject
 from pwtf.segment import SegmentConfig, segment
-from pwtf.segment.metrics import true_surface
 from pwtf.segment.naming import slug
 from pwtf.segment.plane import Plane
 from pwtf.segment.stage import STAGE as SEG_STAGE
@@ -1511,14 +1510,14 @@ def _occupancy(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
 
 
 def object_metrics(seg: Segmentation, built: list[BuiltObject], world_json, voxel: float = 0.002) -> dict:
-    """Per object against the true surface: F-score@5 mm (closed mesh and segmented surface),
+    """Per object against the true object (its visual geometry, as twin_metrics): F-score@5 mm (closed mesh and segmented surface),
     volumetric IoU (objects above 4 cm), centroid error, volume error."""
     from pwtf.mesh.metrics import surface_metrics
-    from pwtf.twin.metrics import true_solid
+    from pwtf.twin.metrics import true_reference, true_solid
 
     out = {}
     for k, b in enumerate(built):
-        gt = true_surface(world_json, b.name)
+        gt, _ = true_reference(world_json, b.name)
         if gt is None:
             out[b.name] = {"note": "no ground-truth object of this name"}
             continue
