@@ -456,6 +456,10 @@ class Episode:
     media: dict[str, str] = field(default_factory=dict)
     """Files beside episode.json: ``video`` (the executed trajectory in the twin), ``prompts``
     (folder of prompt grids: final CEM iteration PNG, earlier ones JPEG thumbnails)."""
+    provenance: dict[str, Any] = field(default_factory=dict)
+    """What it was planned with (:func:`pwtf.plan.provenance.episode_provenance`): ``scene``,
+    ``world`` (task, layout seed, SHA-256 of world.json), ``twin`` (scene, SHA-256 of twin.json);
+    empty in episodes written before it was recorded. The score stage identifies the scene by it."""
     schema: Literal["pwtf.episode"] = "pwtf.episode"
     version: Literal[1] = 1
 

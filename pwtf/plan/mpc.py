@@ -566,6 +566,7 @@ def run_episode(
     method: str = "pwtf",
     progress: bool = False,
     axes: Mapping[str, float] | None = None,
+    provenance: Mapping[str, Any] | None = None,
 ) -> Episode:
     """Plan and execute in the twin until the task's success criterion holds or the budget ends.
 
@@ -574,7 +575,8 @@ def run_episode(
     (:func:`object_axes`, as the oracle's score uses them) for the success check. Writes episode.json, actions.json,
     trajectory.json, the video of the executed trajectory and the prompt grids under ``out_dir``
     and returns the episode. ``progress`` shows a bar over the steps with the task's progress in
-    the twin (the stage turns it on; the suite has its own bar per trial).
+    the twin (the stage turns it on; the suite has its own bar per trial). ``provenance`` is
+    recorded as episode.json's (:func:`pwtf.plan.provenance.episode_provenance`).
     """
     from pwtf.twin.load import load
 
@@ -785,6 +787,7 @@ def run_episode(
         config=dataclasses.asdict(cfg),
         action_subspace=subspace,
         media=media,
+        provenance=dict(provenance or {}),
     )
     schemas.save(out_dir / "episode.json", episode, stage="plan")
     write_json(
@@ -837,7 +840,9 @@ def plan(
 ) -> Episode:
     """The plan stage's entry point: reads the task name, instruction and goal (only) from the
     ground-truth world.json, builds the critic (the oracle gets the task's progress as its score)
-    and runs the episode."""
+    and runs the episode. The episode records the world's identity (task, seed, hash of the file;
+    :mod:`pwtf.plan.provenance`) so the score stage can check it is executed in the same world."""
+    from pwtf.plan.provenance import episode_provenance
     from pwtf.tasks import get_task
     from pwtf.vlm import make_critic
 
@@ -867,4 +872,5 @@ def plan(
         render_fn,
         progress=progress,
         axes=axes,
+        provenance=episode_provenance(scene or twin.scene, world_json, world, twin_json, twin),
     )

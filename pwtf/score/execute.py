@@ -107,7 +107,9 @@ class ScoreConfig:
     joint_speed_fraction: float = 1.0
     """Fraction of the URDF velocity limits the commanded trajectory may use."""
     pose_tolerance_m: float = 0.05
-    """world.json must place each twin object within this of the twin's pose (else another scene)."""
+    """The last resort of the scene check (:func:`identify_scene`), when neither the episode's
+    provenance nor a scene.json beside world.json names the scene: at least half of the twin's
+    objects must lie within this (table plane) of world.json's (else another scene)."""
     gt_twin_tolerance_m: float = 0.002
     """A ground-truth twin (exported from world.json) must have every object within this of its
     world.json position (else it is stale, exported from an older world)."""
@@ -232,6 +234,9 @@ class ScoreResult:
     frames: list[np.ndarray] = field(default_factory=list, repr=False)
     """Video frames of the ground-truth execution."""
     video_view: str = ""
+    scene_check: str = ""
+    """How world.json was identified as the episode's scene: 'provenance', 'scene.json' or
+    'positions' (:func:`identify_scene`)."""
     previews: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
     """Start state of 'twin' and 'world' from the video view (for the report)."""
 
@@ -278,6 +283,7 @@ class ScoreResult:
                 "iou_mean": self.iou_mean,
                 "per_step": [dataclasses.asdict(s) for s in self.steps],
             },
+            "scene_check": self.scene_check,
             "timings_s": dict(self.timings_s),
         }
 
@@ -303,6 +309,8 @@ class Inputs:
     axes: dict[str, float] = field(default_factory=dict)
     """Reconstructed twin object -> long-axis yaw (:func:`pwtf.plan.mpc.object_axes`), so the twin's
     progress and success are judged as the planner judged them."""
+    scene_check: str = ""
+    """How world.json was identified as the episode's scene (:func:`identify_scene`)."""
 
 
 def data_layout(episode_dir) -> tuple[Path | None, str, str]:
@@ -381,20 +389,126 @@ def load_inputs(world_json, episode_dir, cfg: ScoreConfig) -> Inputs:
             world_json,
             "pass the ground truth of the scene the episode was planned for",
         )
+    _check_planned_twin(episode, twin_json, ep_file)
     names = role_name_map(world, twin)
-    _check_layout(world, twin, names, cfg, world_json, twin_json)
+    scene_check = _check_layout(world, twin, names, cfg, world_json, twin_json, episode)
     targets, plan_step, dt = _read_trajectory(episode_dir / "trajectory.json", episode)
     axes = object_axes(twin, twin_json)
     return Inputs(
-        world_json, world, episode_dir, episode, twin_json, twin, targets, plan_step, dt, names, axes
+        world_json,
+        world,
+        episode_dir,
+        episode,
+        twin_json,
+        twin,
+        targets,
+        plan_step,
+        dt,
+        names,
+        axes,
+        scene_check,
     )
 
 
-def _check_layout(
-    world: World, twin: Twin, names: dict[str, str], cfg: ScoreConfig, world_json, twin_path=None
-) -> None:
-    """The goal's objects must exist in both and sit where the twin has them."""
+def _check_planned_twin(episode: Episode, twin_json: Path, ep_file: Path) -> None:
+    """An episode that records its twin's hash must be scored with that twin: its saved states and
+    its trajectory belong to it."""
+    from pwtf.plan.provenance import file_sha256
+
+    want = (episode.provenance.get("twin") or {}).get("sha256")
+    if want and file_sha256(twin_json) != want:
+        raise StageError(
+            STAGE,
+            f"the episode was planned in another twin.json (SHA-256 {want[:12]}..., this one "
+            f"{file_sha256(twin_json)[:12]}...): the twin was rebuilt after planning",
+            ep_file,
+            f"re-plan in {twin_json} (dvc repro plan@<scene>), or score with the twin it was planned in",
+        )
+
+
+def identify_scene(
+    world_json, world: World, episode: Episode, twin: Twin, names: dict[str, str], cfg: ScoreConfig
+) -> str:
+    """Make sure world.json is the ground truth of the scene the episode was planned in; return how
+    that was established, or raise a StageError saying why it is another scene's.
+
+    In order: (1) the episode's provenance (:mod:`pwtf.plan.provenance`): a world of another task
+    or layout seed is refused; the same SHA-256 identifies it ('provenance'); (2) the scene.json
+    whose ground truth world.json is (data/scenes/<S>/gt/world.json) names the scene ('scene.json');
+    (3) the last resort, for a world.json passed without either: object positions, at least half of
+    the twin's objects within :attr:`ScoreConfig.pose_tolerance_m` of world.json's ('positions'),
+    so one badly reconstructed (or settled) object does not read as another scene while a world of
+    another layout, where every object moved, does."""
+    from pwtf.plan.provenance import file_sha256, scene_manifest_of_world
+
+    scene = episode.scene or twin.scene
+    prov = episode.provenance.get("world") or {}
+    if prov:
+        if (prov.get("task"), prov.get("seed")) != (world.task, world.seed):
+            raise StageError(
+                STAGE,
+                f"world.json is of another scene: it is task '{world.task}' layout seed {world.seed}, "
+                f"the episode was planned in '{prov.get('task')}' seed {prov.get('seed')} "
+                f"(scene '{episode.provenance.get('scene', scene)}')",
+                world_json,
+                "pass the ground truth of the scene the episode was planned for",
+            )
+        if prov.get("sha256") == file_sha256(world_json):
+            return "provenance"
+    manifest = scene_manifest_of_world(world_json)
+    if manifest is not None and scene:
+        if manifest.name != scene:
+            raise StageError(
+                STAGE,
+                f"world.json is of another scene: it is the ground truth of '{manifest.name}' "
+                f"(its scene.json), the episode and the twin are of '{scene}'",
+                world_json,
+                f"pass data/scenes/{scene}/{manifest.ground_truth}/world.json",
+            )
+        return "scene.json"
+    return _check_positions(world, twin, names, cfg, world_json)
+
+
+def _check_positions(world: World, twin: Twin, names: dict[str, str], cfg: ScoreConfig, world_json) -> str:
     from pwtf.twin.export_gt import SCENERY_ROLES
+
+    gt = {o.name: o for o in world.objects}
+    offsets = {}
+    for t in twin.objects:
+        if t.name not in names or t.role in SCENERY_ROLES or names[t.name] not in gt:
+            continue
+        o = gt[names[t.name]]
+        offsets[o.name] = float(np.linalg.norm(np.subtract(t.pose.position[:2], o.pose.position[:2])))
+    near = [n for n, d in offsets.items() if d <= cfg.pose_tolerance_m]
+    if offsets and 2 * len(near) < len(offsets):
+        far = sorted(((d, n) for n, d in offsets.items() if d > cfg.pose_tolerance_m), reverse=True)
+        listed = ", ".join(f"'{n}' is {d * 100:.1f} cm" for d, n in far)
+        raise StageError(
+            STAGE,
+            f"world.json is of another scene: {listed} from where the twin has it "
+            f"({len(near)} of {len(offsets)} objects within {cfg.pose_tolerance_m * 100:.1f} cm; "
+            "neither the episode's provenance nor a scene.json beside world.json names the scene), or "
+            "the twin's objects are reconstructed that far off",
+            world_json,
+            "pass the ground truth of the scene the twin was built from; if it is that scene, "
+            "check the objects' centroid errors in twin_metrics (badly segmented objects), re-plan "
+            "(episodes now record the world they were planned for) or raise score.pose_tolerance_m",
+        )
+    return "positions"
+
+
+def _check_layout(
+    world: World,
+    twin: Twin,
+    names: dict[str, str],
+    cfg: ScoreConfig,
+    world_json,
+    twin_path,
+    episode: Episode,
+) -> str:
+    """The goal's objects must exist in both, world.json must be the episode's scene
+    (:func:`identify_scene`, whose answer is returned) and a ground-truth twin must be exported
+    from it."""
 
     gt = {o.name: o for o in world.objects}
     goal_objects = [v for k, v in world.goal.items() if k in ("object", "container") and isinstance(v, str)]
@@ -408,22 +522,7 @@ def _check_layout(
             world_json,
             "pass the ground truth of the scene the twin was built from",
         )
-    for t in twin.objects:
-        if t.name not in names or t.role in SCENERY_ROLES:
-            continue
-        o = gt[names[t.name]]
-        d = float(np.linalg.norm(np.subtract(t.pose.position[:2], o.pose.position[:2])))
-        if d > cfg.pose_tolerance_m:
-            raise StageError(
-                STAGE,
-                f"world.json is of another scene: '{o.name}' is {d * 100:.1f} cm from where the twin has "
-                f"it (tolerance {cfg.pose_tolerance_m * 100:.1f} cm), or the twin's '{t.name}' is "
-                "reconstructed that far off",
-                world_json,
-                "pass the ground truth of the scene the twin was built from; if it is that scene, "
-                "check the object's centroid error in twin_metrics (a badly segmented object) or "
-                "raise score.pose_tolerance_m",
-            )
+    how = identify_scene(world_json, world, episode, twin, names, cfg)
     if twin.source == "ground_truth":
         stale = stale_gt_twin(world, twin, names, cfg.gt_twin_tolerance_m, cfg.gt_twin_tolerance_rad)
         if stale:
@@ -434,6 +533,7 @@ def _check_layout(
                 "re-export it from the current world (dvc repro twin_gt@<scene>, or delete it and let "
                 "the suite export one), then re-plan: its episode was planned in a stale twin",
             )
+    return how
 
 
 def stale_gt_twin(world: World, twin: Twin, names: dict[str, str], tol_m: float, tol_rad: float) -> str:
@@ -851,6 +951,7 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
             episode_success_in_twin=ep.success_in_twin,
             critic_verdict=ep.critic_verdict,
             rows_total=int(len(inp.targets)),
+            scene_check=inp.scene_check,
             max_joint_speed=float(speeds.max()) if speeds.size else 0.0,
         )
         views = {v.name: v for v in inp.twin.views}

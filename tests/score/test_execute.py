@@ -127,6 +127,129 @@ def test_world_of_another_scene_is_a_clear_error(spacebar_twin, episodes, tmp_pa
         execute_in_world(tmp_path / "other" / "world.json", episodes["good"], ScoreConfig(**FAST))
 
 
+def _with_provenance(ep, world_json, **world_edits):
+    """Record the plan stage's provenance in a copied episode (after its twin was edited)."""
+    from pwtf.plan.provenance import episode_provenance
+    from pwtf.schemas import Twin
+
+    world = schemas.load(world_json, World)
+    twin = schemas.load(ep / "twin.json", Twin)
+    data = json.loads((ep / "episode.json").read_text())
+    data["provenance"] = episode_provenance(data["scene"], world_json, world, ep / "twin.json", twin)
+    data["provenance"]["world"].update(world_edits)
+    (ep / "episode.json").write_text(json.dumps(data))
+    return ep
+
+
+def test_twin_object_far_off_is_still_its_own_scene(spacebar_twin, episodes, tmp_path):
+    """Issue 8 (ci unplug_charger_s1): a reconstructed twin whose object sits 6.2 cm from the true one
+    (badly reconstructed, or it settled there) is scored, not refused as another scene's: the
+    episode's provenance or the scene.json the world belongs to names the scene; object positions
+    decide only without either."""
+    world_json = spacebar_twin[0]
+
+    def far(twin):
+        _as_reconstruction(twin)
+        next(o for o in twin["objects"] if o["name"] == "keyboard")["pose"]["position"][0] += 0.062
+
+    bare = copy_episode(episodes["good"], tmp_path / "bare", edit_twin=far)
+    with pytest.raises(StageError, match="another scene: 'keyboard' is 6.2 cm"):
+        execute_in_world(world_json, bare, ScoreConfig(**FAST))
+
+    ep = _with_provenance(copy_episode(episodes["good"], tmp_path / "ep", edit_twin=far), world_json)
+    r = execute_in_world(world_json, ep, ScoreConfig(**FAST))
+    assert r.scene_check == "provenance" and r.rows_executed == r.rows_total > 0
+    assert r.metrics()["scene_check"] == "provenance"
+
+    # The world.json in its scene folder (data/scenes/<S>/gt/world.json) is named by scene.json.
+    scene_dir = tmp_path / "scenes" / "press_spacebar_0"
+    shutil.copytree(world_json.parent, scene_dir / "gt")
+    manifest = {
+        "name": "press_spacebar_0",
+        "kind": "synthetic",
+        "instruction": "",
+        "board": {"inner_cols": 7, "inner_rows": 6, "square_m": 0.05},
+        "robot": json.loads(world_json.read_text())["robot"],
+        "video": "scan.mp4",
+        "ground_truth": "gt",
+        "schema": "pwtf.scene",
+        "version": 1,
+    }
+    (scene_dir / "scene.json").write_text(json.dumps(manifest))
+    r = execute_in_world(scene_dir / "gt" / "world.json", bare, ScoreConfig(**FAST))
+    assert r.scene_check == "scene.json" and r.rows_executed == r.rows_total
+
+
+def test_world_of_another_scene_is_refused_by_provenance_and_scene_json(spacebar_twin, episodes, tmp_path):
+    """An episode that records its world (task, layout seed, hash) or a world.json in another scene's
+    folder is refused even where every object is in place; so is a twin other than the one planned in."""
+    world_json = spacebar_twin[0]
+    ep = _with_provenance(
+        copy_episode(episodes["good"], tmp_path / "ep", edit_twin=_as_reconstruction), world_json, seed=3
+    )
+    with pytest.raises(
+        StageError,
+        match="it is task 'press_spacebar' layout seed 0, the episode was planned in 'press_spacebar' seed 3",
+    ):
+        execute_in_world(world_json, ep, ScoreConfig(**FAST))
+
+    other = tmp_path / "scenes" / "press_spacebar_4"
+    shutil.copytree(world_json.parent, other / "gt")
+    manifest = dict(
+        name="press_spacebar_4",
+        kind="synthetic",
+        instruction="",
+        video="scan.mp4",
+        board={"inner_cols": 7, "inner_rows": 6, "square_m": 0.05},
+        robot=json.loads(world_json.read_text())["robot"],
+        ground_truth="gt",
+        schema="pwtf.scene",
+        version=1,
+    )
+    (other / "scene.json").write_text(json.dumps(manifest))
+    with pytest.raises(
+        StageError,
+        match="it is the ground truth of 'press_spacebar_4' \\(its scene.json\\), "
+        "the episode and the twin are of 'press_spacebar_0'",
+    ):
+        execute_in_world(other / "gt" / "world.json", episodes["good"], ScoreConfig(**FAST))
+
+    ep = _with_provenance(copy_episode(episodes["good"], tmp_path / "ep2"), world_json)
+    twin = json.loads((ep / "twin.json").read_text())
+    twin["objects"][0]["mass"] *= 2
+    (ep / "twin.json").write_text(json.dumps(twin))
+    with pytest.raises(StageError, match="planned in another twin.json"):
+        execute_in_world(world_json, ep, ScoreConfig(**FAST))
+
+
+def test_position_check_needs_half_of_the_objects_in_place(spacebar_twin):
+    """The last resort (no provenance, no scene.json): one object of two far off is reconstruction
+    error; both far off is another layout."""
+    import copy
+
+    from pwtf.schemas import Episode, Twin
+    from pwtf.score.execute import identify_scene
+
+    world = schemas.load(spacebar_twin[0], World)
+    twin = schemas.load(spacebar_twin[1], Twin)
+    kb_w = next(o for o in world.objects if o.name == "keyboard")
+    kb_t = next(o for o in twin.objects if o.name == "keyboard")
+    cup_w, cup_t = copy.deepcopy(kb_w), copy.deepcopy(kb_t)
+    cup_w.name = cup_t.name = "cup"
+    cup_w.pose.position[1] += 0.2
+    cup_t.pose.position[1] += 0.2
+    world.objects.append(cup_w)
+    twin.objects.append(cup_t)
+    names = {"keyboard": "keyboard", "cup": "cup"}
+    ep = Episode(scene="", method="", critic="", instruction="", seed=0, steps=[])
+    cfg = ScoreConfig()
+    kb_t.pose.position[0] += 0.062
+    assert identify_scene(spacebar_twin[0], world, ep, twin, names, cfg) == "positions"
+    cup_t.pose.position[0] -= 0.08
+    with pytest.raises(StageError, match="'cup' is 8.0 cm, 'keyboard' is 6.2 cm .*0 of 2 objects"):
+        identify_scene(spacebar_twin[0], world, ep, twin, names, cfg)
+
+
 def test_missing_twin_is_a_clear_error(spacebar_twin, episodes, tmp_path):
     ep = tmp_path / "ep"
     shutil.copytree(episodes["good"], ep)
