@@ -22,6 +22,17 @@ from pwtf.tasks.state import SceneState
 TILT = math.radians(45.0)
 """Tilt from upright that counts as pouring."""
 
+POUR_CLEAR = 0.02
+"""Where the progress carries the upright cup: its bottom this far (m) above the pot's rim, the
+mouth over the pot's axis. The pot is solid up to its rim (soil), so a target lower than the
+cup's height above the rim (it was the mouth 4 cm above the rim: the cup's bottom 5 cm inside the
+pot) is reached only by ramming the cup into the pot, where it tips in the fingers: the ground-truth
+twin "poured" by such knocks in the suite (water_plant_s0, _s1: the pot pushed 2 cm and tipped up
+to 55 degrees), knocks whose outcome the ground-truth world's other masses and frictions did not
+repeat (issue 8)."""
+POT_CONTACT_W = 0.1
+"""Metres of carry cost while the cup touches the pot (pouring never needs to press it)."""
+
 
 @register_task
 class WaterPlant(Task):
@@ -64,8 +75,9 @@ class WaterPlant(Task):
 
     def progress(self, state: SceneState, goal: dict) -> float:
         """Dense and staged: the open gripper comes down onto the cup's rim (a funnel distance over
-        the whole table), holds it, carries the mouth above the pot's rim to over its axis, then
-        tilts it there; 1.0 only on success. See :func:`pwtf.tasks.more_common.staged`."""
+        the whole table), holds it, carries it over the pot's axis with its bottom clear of the
+        rim (:data:`POUR_CLEAR`; touching the pot costs :data:`POT_CONTACT_W`), then tilts it
+        there; 1.0 only on success. See :func:`pwtf.tasks.more_common.staged`."""
         from pwtf.tasks.more_common import approach, funnel_cost, holding, staged
 
         if self.success(state, goal):
@@ -76,8 +88,9 @@ class WaterPlant(Task):
         if not holding(state, goal["object"], grasp):
             return staged(False, approach(state, grasp), 0.0)
         mouth = point(cup.position, cup.quaternion, [0, 0, goal["cup_height"]])
-        rim = point(pot.position, pot.quaternion, [0, 0, goal["rim_z"] + 0.04])
+        rim = point(pot.position, pot.quaternion, [0, 0, goal["rim_z"] + goal["cup_height"] + POUR_CLEAR])
         cost = funnel_cost(mouth, rim, 0.05, 0.5 * goal["rim_radius"])
+        cost += POT_CONTACT_W * float(state.touching(goal["object"], goal["target"]))
         carried = 1.0 - cost / (goal["start_distance_xy"] + 0.3)
         over = float(d < goal["rim_radius"] and h > 0.0)
         tilted = over * float(np.clip(tilt / goal["tilt_threshold"], 0.0, 1.0))

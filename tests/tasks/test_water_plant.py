@@ -71,3 +71,30 @@ def test_scripted_franka_five_seeds(worlds, client):
     wins = run_scripted(TASK, worlds, SEEDS, client)
     print("water_plant scripted", wins)
     assert sum(wins) >= 4, wins
+
+
+def test_progress_carries_the_cup_clear_of_the_pot(worlds, client):
+    """The carry stage's best upright pose has the cup's bottom above the (solid) pot's rim: with
+    the mouth a few cm over the rim the cup stands inside the pot, a pose the planner reached only
+    by ramming the cup into the pot (issue 8). Touching the pot costs."""
+    from pwtf.tasks.state import Contact
+
+    t = get_task(TASK)
+    lw = load(worlds, 2, client)
+    g = lw.world.goal
+    pot = np.asarray(capture(lw).objects["plant_pot"].position)
+    top = pot[2] + g["rim_z"]
+
+    def held_at(z, touching_pot=False):
+        _hold_cup(lw, pot[:2], z, 0.0)
+        st = capture(lw)
+        st.contacts = [c for c in st.contacts if "cup" not in (c.a, c.b)]
+        st.contacts.append(Contact("cup", "robot", 5.0, 0.0, 2, True))
+        if touching_pot:
+            st.contacts.append(Contact("cup", "plant_pot", 5.0, 0.0))
+        return t.progress(st, g)
+
+    inside = held_at(top + 0.04)  # the cup's bottom ~5 cm inside the pot
+    clear = held_at(top + g["cup_height"] + 0.02)  # its bottom 2 cm above the rim
+    assert clear > inside + 0.02, (clear, inside)
+    assert held_at(top + g["cup_height"] + 0.02, touching_pot=True) < clear
