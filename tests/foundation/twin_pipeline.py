@@ -56,7 +56,8 @@ def ran(output: str) -> list[str]:
 
 def make_project(root: Path, overrides=OVERRIDES) -> Path:
     root.mkdir(parents=True, exist_ok=True)
-    for item in ("dvc.yaml", "conf", "stages", "pwtf", "data/captures"):
+    # .dvcignore as in the repository: numba and Python caches written beside the code are not code.
+    for item in ("dvc.yaml", ".dvcignore", "conf", "stages", "pwtf", "data/captures"):
         src = REPO / item
         if src.is_dir():
             shutil.copytree(src, root / item, ignore=shutil.ignore_patterns("__pycache__"))
