@@ -435,6 +435,17 @@ class PlanStep:
 
 @dataclass
 class Episode:
+    """episode.json: a planned episode (:func:`pwtf.plan.mpc.run_episode`). Beside it:
+    ``actions.json`` (the executed 7-D actions with their outcomes), ``trajectory.json`` (the joint
+    targets per simulation step), the media (:attr:`media`) and ``states/``: the twin's state at the
+    start and after every executed step, ``state_000.json`` .. ``state_<len(steps)>.json``, each a
+    compact state (:mod:`pwtf.sim.state`: schema ``pwtf.sim_state`` version 1; per movable body its
+    base pose and velocity and its joints' positions and velocities, the break-away joints'
+    records), a few KB, restored onto the loaded twin (:func:`pwtf.sim.pool.restore_state_file`).
+    Episodes planned before them hold pybullet's ``state_<k>.bullet.gz`` (every collision shape
+    included; a ``.joints.json`` beside each); those are still read
+    (:func:`pwtf.sim.pool.episode_state_file`)."""
+
     scene: str
     method: str
     critic: str

@@ -30,7 +30,7 @@ from pwtf.io import StageError, atomic_path, write_json
 from pwtf.plan.cem import CemConfig, cem
 from pwtf.schemas import Episode, PlanStep, Twin, World
 from pwtf.sim.actions import ACTION_SCALE, ActionConfig, RolloutResult, execute
-from pwtf.sim.pool import RenderFn, compress_state_files, make_runner, save_state_file
+from pwtf.sim.pool import RenderFn, make_runner, restore_state_file, save_state_file
 from pwtf.sim.render import tiny_render
 from pwtf.synth.world import TIME_STEP
 from pwtf.tasks.state import Contact, ObjectState, RobotState, SceneState, capture
@@ -483,7 +483,7 @@ def keep_hold_if_cut(tw, state_file, action, closed: bool, held: str | None, cfg
     if not (closed and held is not None and action[6] < 0.5):
         return action, False
     trial = execute(tw, None, action, cfg.action)
-    p.restoreState(fileName=str(state_file), physicsClientId=tw.client)
+    restore_state_file(tw, state_file)
     if not trial.truncated:
         return action, False
     action[6] = 1.0
@@ -599,6 +599,10 @@ def run_episode(
         )
     runner = make_runner(twin_json, cfg.workers, cfg.action, render_fn, cfg.start_method)
     states_dir = out_dir / "states"
+    if states_dir.is_dir():  # a rerun into the same folder keeps no state of the earlier episode
+        import shutil
+
+        shutil.rmtree(states_dir)
     rec = _Recorder(tw, out_dir, cfg, render_fn)
     steps: list[PlanStep] = []
     subspace: dict[str, Any] = {}
@@ -609,7 +613,7 @@ def run_episode(
     closed = False
     try:
         p.restoreState(stateId=tw.state_id, physicsClientId=tw.client)
-        state_file = save_state_file(tw, states_dir / "state_000.bullet")
+        state_file = save_state_file(tw, states_dir / "state_000.json")
         ctx = _context(tw, render_fn, cfg.context_size)
         rec.frame()
         dec = critic.decompose(instruction, list(ctx.values())) if cfg.use_subtasks else None
@@ -682,7 +686,7 @@ def run_episode(
                 timings[f"cem_{key}"] = v
             # Execute the final mean from the same state the rollouts started from.
             t0 = time.perf_counter()
-            p.restoreState(fileName=str(state_file), physicsClientId=tw.client)
+            restore_state_file(tw, state_file)
             action, kept_closed = keep_hold_if_cut(tw, state_file, res.action, closed, held, cfg)
             done = execute(tw, None, action, cfg.action, rec.on_step)
             timings["execute"] = time.perf_counter() - t0
@@ -712,7 +716,7 @@ def run_episode(
             timings["gripper_events"] = time.perf_counter() - t0
             requests += [e["request"] for e in events if e.get("request")]
             closed = cmd_closed
-            state_file = save_state_file(tw, states_dir / f"state_{k + 1:03d}.bullet")
+            state_file = save_state_file(tw, states_dir / f"state_{k + 1:03d}.json")
             for m in motions:
                 trajectory += m.trajectory
                 traj_step += [k] * len(m.trajectory)
@@ -766,9 +770,6 @@ def run_episode(
             video_name = rec.write_video()
         finally:
             tw.close()
-    # The runners are closed: nothing reads the states while planning any more. Gzipped they take
-    # about a fifth (the score stage reads them through pwtf.sim.pool.restore_state_file).
-    compress_state_files(states_dir)
     usage = {k: float(v) for k, v in critic.usage().items()}
     media = {"prompts": "prompts"} if rec.prompt_dir.is_dir() else {}
     if video_name:

@@ -15,9 +15,10 @@ to the arm as joint-angle commands, and grasps close until a force threshold. He
 * after each plan step the task's criterion and progress are evaluated on the true state, and
   irreversible results are looked for (an object off the table or below its top).
 
-The twin side: the planner's saved twin states (``states/state_<k+1>.bullet``) are restored into
-the twin from twin.json (or, when absent, the trajectory is replayed in the twin), so the twin's
-verdict and its predicted images come from the same states the planner saw.
+The twin side: the planner's saved twin states (``states/state_<k+1>.json``; ``.bullet.gz`` in
+older episodes) are restored into the twin from twin.json (or, when absent, the trajectory is
+replayed in the twin), so the twin's verdict and its predicted images come from the same states
+the planner saw.
 
 Future fidelity: after every step both worlds are rendered from the step's chosen view
 (TinyRenderer, :mod:`pwtf.score.fidelity`) and compared (PSNR, per-object mask IoU).
@@ -43,7 +44,7 @@ from pwtf import schemas
 from pwtf.io import StageError, read_json
 from pwtf.schemas import Episode, Twin, World
 from pwtf.score.fidelity import mean_or_none, object_ious, psnr, render_rgb_seg
-from pwtf.sim.pool import restore_state_file, state_file_exists
+from pwtf.sim.pool import episode_state_file, restore_state_file, state_file_exists
 
 STAGE = "score"
 N_ARM = 7
@@ -905,7 +906,7 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
         W.settle(lw)
         tw = load_twin(inp.twin_json)
         timings["load"] = time.perf_counter() - t0
-        state_files = [inp.episode_dir / "states" / f"state_{s.index + 1:03d}.bullet" for s in ep.steps]
+        state_files = [episode_state_file(inp.episode_dir / "states", s.index + 1) for s in ep.steps]
         source = cfg.twin_source
         if source == "auto":
             source = "states" if state_files and all(map(state_file_exists, state_files)) else "replay"

@@ -52,14 +52,14 @@ def scripted_episode(
     ok = False
     try:
         p.restoreState(stateId=tw.state_id, physicsClientId=tw.client)
-        save_state_file(tw, out_dir / "states" / "state_000.bullet")
+        save_state_file(tw, out_dir / "states" / "state_000.json")
         names = views or [v.name for v in tw.twin.views] or ["front"]
         for k in range(max_steps):
             action = policy(tw, capture(tw.lw), k)
             if action is None:
                 break
             done = execute(tw, None, action, action_cfg)
-            save_state_file(tw, out_dir / "states" / f"state_{k + 1:03d}.bullet")
+            save_state_file(tw, out_dir / "states" / f"state_{k + 1:03d}.json")
             traj += done.trajectory
             traj_step += [k] * len(done.trajectory)
             state = capture(tw.lw)

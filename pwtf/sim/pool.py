@@ -2,12 +2,14 @@
 
 Every runner (worker process or the serial path) loads the twin once, keeps its own pybullet
 client, and simulates each candidate from the same starting state. The starting state travels as a
-``.bullet`` file (``p.saveBullet``): a runner restores it once per new file, snapshots it in memory
-and restores that snapshot before every candidate. Serial and pooled runs execute the same code
+file: a compact state (``.json``, :mod:`pwtf.sim.state`: what moves, restored onto the loaded twin)
+or pybullet's full ``.bullet`` (``p.saveBullet``, every collision shape included; still read). A
+runner restores it once per new file, snapshots it in memory and restores that snapshot before
+every candidate. Serial and pooled runs execute the same code
 on identically loaded twins, so they give identical results (tested).
 
 >>> with make_runner("twin.json", workers=2) as runner:           # doctest: +SKIP
-...     results = runner.run("state.bullet", actions, view=view, size=128)
+...     results = runner.run("state.json", actions, view=view, size=128)
 """
 
 from __future__ import annotations
@@ -15,7 +17,6 @@ from __future__ import annotations
 import gzip
 import multiprocessing as mp
 import os
-import shutil
 import tempfile
 import time
 from collections.abc import Callable, Sequence
@@ -26,6 +27,7 @@ import numpy as np
 import pybullet as p
 
 from pwtf.schemas import View
+from pwtf.sim import state as compact
 from pwtf.sim.actions import ActionConfig, RolloutResult, execute
 from pwtf.sim.render import tiny_render
 from pwtf.synth import world as W
@@ -77,8 +79,7 @@ class Runner:
         if key != self._state_file or mtime != self._state_mtime:
             if self._state_id is not None:
                 p.removeState(self._state_id, physicsClientId=self.tw.client)
-            p.restoreState(fileName=key, physicsClientId=self.tw.client)
-            W.load_joint_states(self.tw.lw, key)  # break-away joints: constraints are not in the file
+            restore_state_file(self.tw, key)  # with the break-away joints (constraints are not state)
             self._state_id = p.saveState(physicsClientId=self.tw.client)
             self._state_file, self._state_mtime = key, mtime
             self._begin_state()
@@ -265,51 +266,54 @@ def make_runner(
 
 
 def save_state_file(tw, path) -> Path:
-    """Write the twin's current simulator state to ``path`` (a .bullet file) for the runners, and its
-    break-away joints beside it (:func:`pwtf.synth.world.save_joint_states`)."""
+    """Write the twin's current simulator state to ``path`` for the runners: a compact state when
+    ``path`` ends in ``.json`` (:func:`pwtf.sim.state.save_state`, a few KB), else a ``.bullet`` file
+    with its break-away joints beside it (:func:`pwtf.synth.world.save_joint_states`)."""
     path = Path(path)
+    lw = getattr(tw, "lw", tw)
+    if path.suffix == compact.SUFFIX:
+        return compact.save_state(lw, path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    W.save_joint_states(tw.lw, path)  # break-away joints beside it (first: a reader sees new with new)
-    p.saveBullet(str(tmp), physicsClientId=tw.client)
+    W.save_joint_states(lw, path)  # break-away joints beside it (first: a reader sees new with new)
+    p.saveBullet(str(tmp), physicsClientId=lw.client)
     os.replace(tmp, path)
     return path
 
 
 def gz_path(state_file) -> Path:
-    """Where :func:`compress_state_files` puts a ``.bullet`` state: beside it, ``.bullet.gz``."""
+    """Where a gzipped ``.bullet`` state of an episode planned before the compact states lies:
+    beside it, ``.bullet.gz``."""
     state_file = Path(state_file)
     return state_file.with_name(state_file.name + ".gz")
 
 
+def episode_state_file(states_dir, k: int) -> Path:
+    """The state an episode saved after ``k`` executed steps (0 = the start): ``state_<k>.json``
+    (compact), or, from an episode planned before those, ``state_<k>.bullet`` (restored as written
+    or gzipped). The compact name when neither is there, so a missing state is named as the
+    planner writes it now."""
+    states_dir = Path(states_dir)
+    new = states_dir / f"state_{k:03d}{compact.SUFFIX}"
+    old = states_dir / f"state_{k:03d}.bullet"
+    return old if not new.is_file() and state_file_exists(old) else new
+
+
 def state_file_exists(state_file) -> bool:
-    """Whether a saved ``.bullet`` state is there, as written or gzipped (:func:`compress_state_files`)."""
+    """Whether a saved state is there (a ``.bullet`` one also when gzipped)."""
     return Path(state_file).is_file() or gz_path(state_file).is_file()
 
 
-def compress_state_files(states_dir) -> int:
-    """Gzip every ``*.bullet`` state in ``states_dir`` in place: about 5x smaller (a 30-step
-    episode's states would otherwise pass the ~50 MB an episode folder may take). The joints files
-    beside them stay as they are. Per file: a temp file, a rename, then the original removed.
-    Returns the number of files compressed."""
-    n = 0
-    for f in sorted(Path(states_dir).glob("*.bullet")):
-        out = gz_path(f)
-        tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-        with open(f, "rb") as src, gzip.open(tmp, "wb", compresslevel=6) as dst:
-            shutil.copyfileobj(src, dst)
-        os.replace(tmp, out)
-        f.unlink()
-        n += 1
-    return n
-
-
 def restore_state_file(tw, state_file) -> None:
-    """:func:`pwtf.synth.world.restore_state_file` (the state and the break-away joints saved beside
-    it) for a state as written or gzipped by :func:`compress_state_files` (read through a
-    temporary file: pybullet restores only from a path)."""
+    """Restore a state saved by :func:`save_state_file`: a compact one onto the loaded world
+    (:func:`pwtf.sim.state.restore_state`), a ``.bullet`` one, as written or gzipped (read through a
+    temporary file: pybullet restores only from a path), with the break-away joints saved beside
+    it (:func:`pwtf.synth.world.restore_state_file`)."""
     state_file = Path(state_file)
     lw = getattr(tw, "lw", tw)
+    if state_file.suffix == compact.SUFFIX:
+        compact.restore_state(lw, state_file)
+        return
     if state_file.is_file() or not gz_path(state_file).is_file():
         W.restore_state_file(lw, state_file)
         return

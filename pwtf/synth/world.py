@@ -606,6 +606,10 @@ class LoadedWorld:
     """Simulation steps taken through :meth:`step` since loading."""
     robot: object | None = None
     """A :class:`pwtf.sim.robot.Franka` when loaded with ``robot=True``."""
+    base_state: int | None = None
+    """pybullet in-memory state of the world as built, saved before any collision detection ran (so
+    it holds no contact points): the compact states of :mod:`pwtf.sim.state` are restored over it,
+    so a rollout from one starts with no contact points left from what the client simulated."""
 
     def names(self) -> dict[int, str]:
         out = {b: n for n, b in self.bodies.items()}
@@ -767,6 +771,7 @@ def build_world(
         from pwtf.sim.robot import Franka
 
         lw.robot = Franka(client, world.robot, step=lw.step)
+    lw.base_state = p.saveState(physicsClientId=client)
     return lw
 
 

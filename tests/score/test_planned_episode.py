@@ -38,10 +38,10 @@ def test_short_planned_episode_is_scored(spacebar_twin, tmp_path):
     assert m["success"] is False and m["reason"].startswith("criterion_not_met")
     assert m["method"] == "pwtf" and m["critic"] == "oracle"
     assert json.loads((tmp_path / "score" / "metrics.json").read_text())["success"] is False
-    # The planner's states are kept gzipped (a 30-step episode must stay near 50 MB) ...
+    # The planner's states are compact (a 30-step episode must stay under 50 MB) ...
     states = tmp_path / "ep" / "states"
-    assert sorted(f.name for f in states.glob("*.bullet.gz")) == [f"state_00{k}.bullet.gz" for k in range(3)]
-    assert not list(states.glob("*.bullet"))
+    assert sorted(f.name for f in states.iterdir()) == [f"state_00{k}.json" for k in range(3)]
+    assert max(f.stat().st_size for f in states.iterdir()) < 8_000
     # ... and the twin side restores them: its progress is the planner's.
     assert m["twin_source"] == "states"
     planned = [
