@@ -281,6 +281,10 @@ def _preview(path: Path, gaussians, imgs, K, c2ws, n: int, app):
     cv2.imwrite(str(path), cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR))
 
 
+def _total(earlier: float | None, this_run: float) -> float | None:
+    return None if earlier is None else round(float(earlier) + this_run, 2)
+
+
 def main(poses_dir, out_dir, cfg: SplatStageConfig | None = None, gt_dir=None) -> dict:
     """Fit, evaluate and write ``out_dir``: gaussians.ply, metrics.json, preview.png (atomically)."""
     from pwtf.splat.ply import write_ply
@@ -296,7 +300,8 @@ def main(poses_dir, out_dir, cfg: SplatStageConfig | None = None, gt_dir=None) -
     bg = background_colour(imgs, cfg.background)
     train_cfg = dataclasses.replace(cfg.train, checkpoint_dir=str(work), background=bg)
     t0, c0 = time.perf_counter(), time.process_time()
-    gaussians, app = fit_scene(imgs, K, c2ws, xyz, rgb, train_cfg)
+    timing: dict = {}
+    gaussians, app = fit_scene(imgs, K, c2ws, xyz, rgb, train_cfg, timing=timing)
     fit_time, fit_cpu = time.perf_counter() - t0, time.process_time() - c0
     if not np.isfinite(gaussians.means.detach().cpu().numpy()).all():
         raise StageError(STAGE, "the fit diverged (NaN surfels)", fix="lower the learning rates")
@@ -321,6 +326,11 @@ def main(poses_dir, out_dir, cfg: SplatStageConfig | None = None, gt_dir=None) -
         # with num_threads torch threads the idle wall time is about fit_cpu_s / num_threads
         "fit_cpu_s": round(fit_cpu, 2),
         "fit_threads": int(cfg.train.num_threads),
+        # A fit resumed from a checkpoint: the runs before this one (up to their last checkpoint,
+        # kept in it) plus this one; null when the checkpoint predates keeping them.
+        "resumed_from_iteration": int(timing.get("resumed_from_iteration", 0)),
+        "fit_time_total_s": _total(timing.get("earlier_fit_time_s", 0.0), fit_time),
+        "fit_cpu_total_s": _total(timing.get("earlier_fit_cpu_s", 0.0), fit_cpu),
         "peak_memory_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
         "train_views": len(train_idx),
         "held_out_views": held_idx,

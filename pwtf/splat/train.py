@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -312,8 +313,15 @@ def _config_dict(cfg: SplatTrainConfig) -> dict:
     return d
 
 
-def _save_checkpoint(path: Path, it, g, opt, grad_acc, grad_cnt, gen, cfg, order, rounds, app=None):
+def _save_checkpoint(
+    path: Path, it, g, opt, grad_acc, grad_cnt, gen, cfg, order, rounds, app=None, times=None
+):
+    """``times``: (wall s, CPU s) the fit has taken so far over every run that led to this
+    checkpoint (None each when a run resumed from a checkpoint written before they were kept)."""
+    wall, cpu = times if times is not None else (None, None)
     state = {
+        "fit_time_s": wall,
+        "fit_cpu_s": cpu,
         "appearance": app.state_dict() if app is not None else {},
         "appearance_optimizer": app.optimizer.state_dict() if app is not None and app.optimizer else {},
         "iteration": it,
@@ -371,6 +379,7 @@ def fit(
     *,
     callback: Callable[[int, dict], None] | None = None,
     history: list | None = None,
+    timing: dict | None = None,
 ) -> Gaussians:
     """Fit surfels to posed images.
 
@@ -384,11 +393,18 @@ def fit(
         callback: called after each step with (iteration, stats); raising from it stops the fit
             (the last checkpoint survives).
         history: if given, gets one stats dict appended per step.
+        timing: if given, gets what the runs before this one took when it resumed from a
+            checkpoint: ``resumed_from_iteration`` (0 = a fresh fit), ``earlier_fit_time_s`` and
+            ``earlier_fit_cpu_s`` (wall and CPU seconds up to the checkpoint, summed over every
+            run that led to it; 0 for a fresh fit, None from a checkpoint written before they
+            were kept). Time a run spent after its last checkpoint is lost with its iterations.
 
     Returns:
         The fitted :class:`Gaussians` (detached, on ``cfg.device``).
     """
-    return fit_scene(images, K, c2ws, init_points, init_colors, cfg, callback=callback, history=history)[0]
+    return fit_scene(
+        images, K, c2ws, init_points, init_colors, cfg, callback=callback, history=history, timing=timing
+    )[0]
 
 
 def fit_scene(
@@ -401,6 +417,7 @@ def fit_scene(
     *,
     callback=None,
     history=None,
+    timing=None,
 ) -> tuple[Gaussians, Appearance]:
     """:func:`fit`, also returning the learned :class:`Appearance` (background, per-frame gains;
     the gains' mean already folded into the surfel colours and background)."""
@@ -408,7 +425,7 @@ def fit_scene(
     prev_threads = torch.get_num_threads()
     torch.set_num_threads(max(1, int(cfg.num_threads)))
     try:
-        return _fit(images, K, c2ws, init_points, init_colors, cfg, callback, history)
+        return _fit(images, K, c2ws, init_points, init_colors, cfg, callback, history, timing)
     finally:
         torch.set_num_threads(prev_threads)
 
@@ -488,8 +505,10 @@ def _auto_backend(device: str) -> str:
     return "numba"
 
 
-def _fit(images, K, c2ws, init_points, init_colors, cfg, callback, history):
+def _fit(images, K, c2ws, init_points, init_colors, cfg, callback, history, timing):
     from tqdm.auto import tqdm
+
+    t_run, c_run = time.perf_counter(), time.process_time()
 
     if cfg.backend == "auto":
         cfg = dataclasses.replace(cfg, backend=_auto_backend(cfg.device))
@@ -527,6 +546,7 @@ def _fit(images, K, c2ws, init_points, init_colors, cfg, callback, history):
     grad_cnt = torch.zeros(len(g), device=dev)
     start, rounds = 0, 0
     order: list[int] = []
+    earlier: tuple[float | None, float | None] = (0.0, 0.0)
     ckpt = Path(cfg.checkpoint_dir) / CKPT_NAME if cfg.checkpoint_dir else None
     app = _AppearanceState(cfg, V, dev)
     black = (0.0, 0.0, 0.0)
@@ -539,8 +559,13 @@ def _fit(images, K, c2ws, init_points, init_colors, cfg, callback, history):
         gen.set_state(state["generator"])
         torch.set_rng_state(state["torch_rng"])
         start, rounds, order = int(state["iteration"]), int(state["rounds"]), list(state["order"])
+        earlier = (state.get("fit_time_s"), state.get("fit_cpu_s"))  # None each in older checkpoints
         if app.active:
             app.load(state["appearance"], state.get("appearance_optimizer", {}))
+    if timing is not None:
+        timing.update(
+            resumed_from_iteration=start, earlier_fit_time_s=earlier[0], earlier_fit_cpu_s=earlier[1]
+        )
     means_lr0, means_lr1 = cfg.lr_means * radius, cfg.lr_means_final * radius
     bar = tqdm(
         range(start, cfg.iterations),
@@ -633,7 +658,9 @@ def _fit(images, K, c2ws, init_points, init_colors, cfg, callback, history):
         if it % 10 == 0 or step == cfg.iterations:
             bar.set_postfix(loss=f"{stats['loss']:.4f}", psnr=f"{stats['psnr']:.2f}", n=len(g))
         if ckpt is not None and (step % cfg.checkpoint_every == 0 or step == cfg.iterations):
-            _save_checkpoint(ckpt, step, g, opt, grad_acc, grad_cnt, gen, cfg, order, rounds, app)
+            so_far = (time.perf_counter() - t_run, time.process_time() - c_run)
+            times = tuple(None if e is None else float(e) + t for e, t in zip(earlier, so_far))
+            _save_checkpoint(ckpt, step, g, opt, grad_acc, grad_cnt, gen, cfg, order, rounds, app, times)
         if callback is not None:
             callback(it, stats)
     bar.close()

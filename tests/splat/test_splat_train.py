@@ -154,9 +154,18 @@ def test_checkpoint_resume_is_bit_identical(scene, tmp_path):
         fit(*args, cfg, callback=stop)
     state = torch.load(tmp_path / "splat_checkpoint.pt", weights_only=True)
     assert state["iteration"] == 20
-    seen = []
-    out = fit(*args, cfg, callback=lambda it, st: seen.append(it))
+    assert 0 < state["fit_time_s"] and 0 < state["fit_cpu_s"]  # the interrupted run's, up to it
+    seen, timing = [], {}
+    out = fit(*args, cfg, callback=lambda it, st: seen.append(it), timing=timing)
     assert seen[0] == 20
+    # The resumed fit knows what the earlier run took; its last checkpoint holds both runs' time.
+    assert timing == dict(
+        resumed_from_iteration=20,
+        earlier_fit_time_s=state["fit_time_s"],
+        earlier_fit_cpu_s=state["fit_cpu_s"],
+    )
+    final = torch.load(tmp_path / "splat_checkpoint.pt", weights_only=True)
+    assert final["iteration"] == 40 and final["fit_time_s"] > state["fit_time_s"]
     for name, v in ref.state_dict().items():
         assert torch.equal(v, getattr(out, name)), name
     # a different config must not silently reuse the checkpoint

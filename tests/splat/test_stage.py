@@ -90,6 +90,15 @@ def test_stage_writes_outputs_and_clears_psnr_floor(posed, tmp_path):
     assert m["background"] == pytest.approx([1.0, 1.0, 1.0], abs=0.02)  # TinyRenderer's white sky
     assert m["psnr"] > PSNR_FLOOR and m["ssim"] > 0.5
     assert m["depth_error_mm_median"] < 15.0  # measured 5.8 mm at 64x48
+    assert saved["resumed_from_iteration"] == 0 and saved["fit_time_total_s"] == saved["fit_time_s"]
+    # Rerun on the same checkpoint folder (the fit's last checkpoint is the finished fit): nothing
+    # left to fit, and the total counts the first run's fit, kept in the checkpoint.
+    again = main(posed / "poses", tmp_path / "again", _cfg(tmp_path), gt_dir=posed / "gt")
+    assert again["resumed_from_iteration"] == 200 and again["num_gaussians"] == m["num_gaussians"]
+    earlier = again["fit_time_total_s"] - again["fit_time_s"]
+    print({k: again[k] for k in ("fit_time_s", "fit_time_total_s", "fit_cpu_s", "fit_cpu_total_s")})
+    assert 0.8 * m["fit_time_s"] <= earlier <= m["fit_time_s"] + 0.02
+    assert again["fit_cpu_total_s"] - again["fit_cpu_s"] <= m["fit_cpu_s"] + 0.02
 
 
 @pytest.mark.slow  # a second fit: 35-85 s on a loaded 2-core machine
