@@ -134,6 +134,11 @@ class SegmentConfig:
     """A table vertex is off-colour when one colour channel (smoothed) differs from the table's
     median by more than this many table spreads (robust MAD). Measured on clean_up seed 0: the tea
     spill sits at ~5.5, 99 % of the textured table below ~2.5 (the chessboard is off-colour too)."""
+    color_chroma_threshold: float = 6.0
+    """... or when its chromaticity (r, g, b over their sum, smoothed) differs from the table's
+    median by more than this many table spreads in one channel (0: off): a spill of another hue
+    on a textured table whose own patches differ in brightness only. Measured on ci clean_up_s4:
+    the tea spill at 8.6 (3.8 by colour), the non-grey table's 99th percentile 7.3."""
     color_smooth_rings: int = 2
     """Vertex colours are averaged over this many rings of mesh neighbours first (texture noise)."""
     color_min_area: float = 0.0015

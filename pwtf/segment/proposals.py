@@ -130,7 +130,18 @@ class MeshInfo:
         """Vertex colours averaged over ``color_smooth_rings`` rings."""
         self.color_spread = spread
         """Per-channel robust spread of the table's smoothed colour."""
-        self.vertex_odd_color = (dist > cfg.color_threshold) & (np.abs(self.vertex_height) < self.min_height)
+        # Chromaticity (colour over brightness) tells a spill from a textured table whose bright and
+        # dark patches share its hue: ci clean_up_s4's tea spill lies 3.8 spreads from its green
+        # table in every channel (under color_threshold) but 8.6 in chromaticity.
+        chroma = smooth / np.maximum(smooth.sum(1, keepdims=True), 1.0)
+        table_chroma = chroma[on_table] if on_table.sum() > 10 else chroma
+        self.table_chroma = np.median(table_chroma, 0)
+        chroma_spread = 1.4826 * np.median(np.abs(table_chroma - self.table_chroma), 0) + 0.005
+        self.vertex_chroma_distance = (np.abs(chroma - self.table_chroma) / chroma_spread).max(1)
+        odd = dist > cfg.color_threshold
+        if cfg.color_chroma_threshold > 0:
+            odd |= self.vertex_chroma_distance > cfg.color_chroma_threshold
+        self.vertex_odd_color = odd & (np.abs(self.vertex_height) < self.min_height)
         self.face_odd_color = self.vertex_odd_color[self.faces].sum(1) >= 2
 
 

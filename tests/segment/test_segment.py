@@ -235,3 +235,28 @@ def test_small_object_on_a_bumpy_noisy_table_does_not_leak():
     flat = SegmentConfig(table_cell=0.0, noise_min_height=0.0, noise_grow_height=0.0, **kw)
     (lo, hi), inside, _ = _footprint_checks(segment(mesh, "put the cucumber away", None, flat))
     assert inside < 0.8 and hi[1] - lo[1] > 0.06
+
+
+def test_a_spill_on_a_textured_table_is_found_by_its_hue():
+    """ci clean_up_s4: the tea spill lay under color_threshold table spreads of its textured green
+    table in every channel (the texture's bright and dark patches widen the spread), so no colour
+    region was proposed and naming failed. Its hue differs: chromaticity finds it, and the table's
+    own patches, which change brightness only, are not proposed."""
+    mesh = seg_scene.flat_scene(spill=False, box=False)
+    v = mesh.vertices
+    texture = 60 * np.sin(2 * np.pi * v[:, 0] / 0.06) * np.sin(2 * np.pi * v[:, 1] / 0.06)
+    rgb = np.clip(np.array([60.0, 146.0, 112.0]) + texture[:, None], 0, 255)
+    spill_at = np.array([0.28, 0.08])
+    rgb[np.linalg.norm(v[:, :2] - spill_at, axis=1) < 0.04] = [131, 69, 12]
+    mesh.visual.vertex_colors = np.c_[rgb, np.full(len(v), 255)].astype(np.uint8)
+    cfg = SegmentConfig(movable=["spill"], points={"spill": [0.28, 0.08, 0.0]}, **FAST)
+
+    seg = segment(mesh, "wipe the spill", None, cfg)
+    assert [c.kind for c in seg.objects] == ["color"]
+    assert sum(c.kind == "color" for c in seg.candidates) == 1  # the texture makes no region
+    spill = seg.object_mesh(0)
+    r = np.linalg.norm(spill.vertices[:, :2] - spill_at, axis=1)
+    assert r.max() < 0.05 and spill.area > 0.6 * np.pi * 0.04**2
+
+    with pytest.raises(StageError, match="'spill' was not found"):
+        segment(mesh, "wipe the spill", None, dataclasses.replace(cfg, color_chroma_threshold=0.0))
