@@ -31,17 +31,6 @@ def world_surface(world_json) -> trimesh.Trimesh:
     return trimesh.util.concatenate([m for m in parts if m is not None])
 
 
-def _origin(el) -> np.ndarray:
-    """4x4 transform of a URDF ``<origin xyz rpy>`` element (identity when absent)."""
-    T = np.eye(4)
-    if el is None:
-        return T
-    rpy = [float(v) for v in el.get("rpy", "0 0 0").split()]
-    T[:3, :3] = trimesh.transformations.euler_matrix(*rpy, axes="sxyz")[:3, :3]
-    T[:3, 3] = [float(v) for v in el.get("xyz", "0 0 0").split()]
-    return T
-
-
 def visual_bodies(world_dir, obj: schemas.WorldObject) -> list[trimesh.Trimesh]:
     """One world object's true *visual* geometry (what it looks like, what a scan sees), posed in
     the table frame: the closed bodies of every link's visual meshes, each link placed by its
@@ -52,17 +41,11 @@ def visual_bodies(world_dir, obj: schemas.WorldObject) -> list[trimesh.Trimesh]:
 
     import pybullet as p
 
+    from pwtf.twin.load import link_rest_frames, urdf_origin
+
     urdf = Path(world_dir) / obj.urdf
     root = ET.parse(urdf).getroot()
-    parent_of = {}
-    for j in root.iter("joint"):
-        parent_of[j.find("child").get("link")] = (j.find("parent").get("link"), _origin(j.find("origin")))
-
-    def link_T(name: str, depth: int = 0) -> np.ndarray:
-        if name not in parent_of or depth > 64:
-            return np.eye(4)
-        parent, T = parent_of[name]
-        return link_T(parent, depth + 1) @ T
+    frames = link_rest_frames(urdf)  # each link's frame at zero joint displacement
 
     W = np.eye(4)
     W[:3, :3] = np.array(p.getMatrixFromQuaternion(obj.pose.quaternion)).reshape(3, 3)
@@ -78,7 +61,7 @@ def visual_bodies(world_dir, obj: schemas.WorldObject) -> list[trimesh.Trimesh]:
             m.merge_vertices(merge_tex=True, merge_norm=True)  # a textured OBJ splits at UV seams
             scale = [float(v) for v in mf.get("scale", "1 1 1").split()]
             m.apply_scale(scale)
-            m.apply_transform(W @ link_T(link.get("name")) @ _origin(vis.find("origin")))
+            m.apply_transform(W @ frames.get(link.get("name"), np.eye(4)) @ urdf_origin(vis.find("origin")))
             out += [b for b in m.split(only_watertight=False) if len(b.faces)]
     return out
 

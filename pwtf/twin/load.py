@@ -56,6 +56,18 @@ class TwinWorld:
             p.disconnect(self.client)
 
 
+def urdf_origin(el):
+    """4x4 transform of a URDF ``<origin xyz rpy>`` element (identity when absent)."""
+    import numpy as np
+
+    T = np.eye(4)
+    if el is not None:
+        T[:3, 3] = [float(v) for v in el.get("xyz", "0 0 0").split()]
+        rpy = [float(v) for v in el.get("rpy", "0 0 0").split()]
+        T[:3, :3] = np.array(p.getMatrixFromQuaternion(p.getQuaternionFromEuler(rpy))).reshape(3, 3)
+    return T
+
+
 def link_rest_frames(urdf) -> dict:
     """Child link name -> 4x4 pose of its URDF frame in the base link's frame, every joint at 0
     (from the joints' ``origin`` elements; chains of links are composed)."""
@@ -65,13 +77,7 @@ def link_rest_frames(urdf) -> dict:
 
     joints = {}
     for j in ET.parse(urdf).getroot().findall("joint"):
-        T = np.eye(4)
-        org = j.find("origin")
-        if org is not None:
-            T[:3, 3] = [float(v) for v in org.get("xyz", "0 0 0").split()]
-            rpy = [float(v) for v in org.get("rpy", "0 0 0").split()]
-            T[:3, :3] = np.array(p.getMatrixFromQuaternion(p.getQuaternionFromEuler(rpy))).reshape(3, 3)
-        joints[j.find("child").get("link")] = (j.find("parent").get("link"), T)
+        joints[j.find("child").get("link")] = (j.find("parent").get("link"), urdf_origin(j.find("origin")))
     out = {}
 
     def frame(link, depth=0):
