@@ -52,6 +52,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pwtf.io import StageError, dumps, write_json
+from pwtf.plan.provenance import file_sha256
 
 STAGE = "score"
 ABLATION_FLAGS = ("mpc.fixed_view", "mpc.use_subtasks", "mpc.cem.refit")
@@ -194,10 +195,6 @@ def trial_specs(
 # ----------------------------------------------------------------------------- worlds and twins
 
 
-def _sha(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
 def _digest(data) -> str:
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
 
@@ -221,7 +218,7 @@ def ground_truth(cfg, data_root: Path, suite_dir: Path) -> tuple[Path, Path, str
         if twin.is_file() and not _stale_gt_twin(scan_world, twin):
             return scan_world, twin, "scan"
         # None yet, or exported from an older world.json (issue 8): the suite exports its own.
-        folder = suite_dir / "worlds" / f"{scene}-scan-{_sha(scan_world)[:10]}"
+        folder = suite_dir / "worlds" / f"{scene}-scan-{file_sha256(scan_world)[:10]}"
         twin = folder / "twin_gt" / "twin.json"
         if not twin.is_file():
             export_ground_truth_twin(scan_world, folder / "twin_gt", scene, gt_cfg)
@@ -342,8 +339,8 @@ def trial_key(spec: TrialSpec, cfg, world_json: Path | None, twin_json: Path | N
         "seed": spec.seed,
         "plan": plan,
         "score": _plain(cfg.score),
-        "world_sha256": _sha(world_json) if world_json else None,
-        "twin_sha256": _sha(twin_json) if twin_json else None,
+        "world_sha256": file_sha256(world_json) if world_json else None,
+        "twin_sha256": file_sha256(twin_json) if twin_json else None,
         "code_sha256": code_digest(),
     }
     return _digest(data)[:12], data
