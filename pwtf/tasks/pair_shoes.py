@@ -14,13 +14,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pwtf.io import StageError
 from pwtf.schemas import World
 from pwtf.synth import objects_more as O
 from pwtf.synth import world as W
 from pwtf.tasks import register_task
 from pwtf.tasks.base import Layout, Task
 from pwtf.tasks.more_common import carry_yaws, home_yaw, poses, rot, yaw_of
-from pwtf.tasks.state import SceneState
+from pwtf.tasks.state import ObjectState, SceneState
 
 YAW_TOL = math.radians(20.0)
 SIDE = (0.06, 0.15)
@@ -30,6 +31,16 @@ SPACING = 0.10
 LEVEL_TOL = 0.04
 UPRIGHT_TOL = math.radians(20.0)
 REGION = (0.34, 0.9, -0.28, 0.3)
+HEADING_SPREAD = math.radians(45.0)
+"""Each shoe starts heading within this (rad) of its layout's common heading (itself uniform
+over the circle): the paper's scenes are shoes a person dropped roughly facing one way. Headings
+uniform over the circle needed 17-22 steps of turning alone at the action bound
+(:data:`TURN_STEP`) on 4 of 5 layouts, beyond the 30-step budget once the two approaches (6-13
+steps each) are added. At 45 degrees a pair differs by at most 90, so the worst layout turns its
+two movers 2 x (90 - 20) degrees beyond :data:`YAW_TOL`, 2.44 rad or 12.2 steps at the bound,
+and most of that overlaps the carries' moves (separate action dimensions)."""
+LAYOUT_TRIES = 100
+"""Placements :meth:`PairShoes.build` draws at most for a layout with no pair already paired."""
 BOTTLENECK_W = 1.0
 """Weight of the slowest of move across, move up/down and turn in :func:`_steps` (their sum 0.5)."""
 TILT_W = 0.1
@@ -251,7 +262,27 @@ class PairShoes(Task):
                 shoes.append(O.make_shoe(assets, rng, name, length, width, right, rgb))
             pairs.append({"left": names[0], "right": names[1], "length": length, "width": width})
         extra = [W.make_distractor(assets, rng, i) for i in range(distractors)]
-        W.place(rng, shoes + extra, region=REGION, keep_out=keep_out, margin=0.01)
+        heading = float(rng.uniform(-math.pi, math.pi))
+        for s in shoes:
+            s.yaw_range = (heading - HEADING_SPREAD, heading + HEADING_SPREAD)
+        for _ in range(LAYOUT_TRIES):
+            W.place(rng, shoes + extra, region=REGION, keep_out=keep_out, margin=0.01)
+            start = SceneState(
+                {
+                    s.obj.name: ObjectState(list(s.obj.pose.position), list(s.obj.pose.quaternion))
+                    for s in shoes
+                }
+            )
+            # With the headings close, a pair can land side by side: the task must not start solved.
+            if not any(self.paired(start, pair) for pair in pairs):
+                break
+        else:
+            raise StageError(
+                "scan",
+                f"pair_shoes: every one of {LAYOUT_TRIES} placements started with a pair already paired",
+                None,
+                "use fewer distractors, or a larger pair_shoes.REGION",
+            )
         goal = {"type": "pair_up", "pairs": pairs}
         return Layout([s.obj for s in shoes] + [d.obj for d in extra], [], goal)
 

@@ -220,3 +220,89 @@ def test_the_open_hand_turns_to_the_planned_grasp():
     turned = _hand_state(shoes, None, math.radians(90) + step, math.radians(45) - step)
     away = _hand_state(shoes, None, math.radians(90) - step, math.radians(45) + step)
     assert t.progress(turned, g) > t.progress(start, g) > t.progress(away, g)
+
+
+# ----------------------------------------------------------------------------- layouts
+
+
+TURN_BOUND_STEPS = 2 * (math.radians(90.0) - math.radians(20.0)) / 0.2
+"""Steps at the action's turn bound (0.2 rad) that the worst layout's two movers turn beyond the
+20-degree tolerance, each pair at most 90 degrees apart (headings within +-45 of a common one)."""
+
+
+def _yaws(st):
+    from pwtf.tasks.more_common import yaw_of
+
+    return {n: yaw_of(o.quaternion) for n, o in st.objects.items() if n.startswith("shoe_")}
+
+
+def test_the_criterion_is_unchanged():
+    """The layouts got easier to turn, the criterion did not: 20 degrees, 6-15 cm, 4 cm."""
+    from pwtf.tasks import pair_shoes as PS
+
+    assert PS.YAW_TOL == pytest.approx(math.radians(20.0))
+    assert PS.UPRIGHT_TOL == pytest.approx(math.radians(20.0))
+    assert PS.SIDE == (0.06, 0.15) and PS.LEVEL_TOL == 0.04
+    assert PS.TURN_STEP == 0.2 and PS.HEADING_SPREAD <= math.radians(45.0)
+
+
+def test_layouts_face_roughly_one_way_and_start_unpaired(worlds, client):
+    """Every seeded layout: the four shoes head within 90 degrees of each other (uniform headings
+    needed 17-22 steps of turning at the bound on 4 of 5 suite layouts), the turning to pair both
+    fits :data:`TURN_BOUND_STEPS`, no pair starts paired, and left and right shoes are mixed."""
+    from pwtf.tasks.pair_shoes import TURN_STEP, YAW_TOL, _relative
+
+    t, sides = get_task(TASK), []
+    for seed in worlds:
+        lw = load(worlds, seed, client)
+        st, goal = capture(lw), lw.world.goal
+        yaws = _yaws(st)
+        spread = max(abs(math.remainder(a - b, 2 * math.pi)) for a in yaws.values() for b in yaws.values())
+        assert spread <= math.radians(90.0) + 0.02, (seed, math.degrees(spread))
+        turn = 0.0
+        for pair in goal["pairs"]:
+            assert not t.paired(st, pair), (seed, pair)
+            sides.append(_relative(st, pair["left"], pair["right"])[0] > 0)
+            dyaw = abs(math.remainder(yaws[pair["left"]] - yaws[pair["right"]], 2 * math.pi))
+            turn += max(dyaw - YAW_TOL, 0.0) / TURN_STEP
+        assert turn <= TURN_BOUND_STEPS, (seed, turn)
+        p.resetSimulation(physicsClientId=client)
+    # Right shoes start to their left shoe's right in some pairs and to its left in others.
+    assert any(sides) and not all(sides), sides
+
+
+def test_a_layout_that_starts_paired_is_placed_again(tmp_path, monkeypatch):
+    """A placement that happens to put a pair side by side is drawn again; if every one does,
+    the build fails and says so."""
+    from more_helpers import small_textures
+
+    from pwtf.io import StageError
+    from pwtf.tasks import pair_shoes as PS
+    from pwtf.tasks.more_common import yaw_of
+    from pwtf.tasks.state import ObjectState, SceneState
+
+    small_textures(monkeypatch)
+    real, calls = W.place, []
+
+    def place_paired(rng, items, **kw):
+        """The real placement, then (while ``calls`` is under ``paired``) shoe_0_right beside shoe_0_left."""
+        real(rng, items, **kw)
+        calls.append(1)
+        if len(calls) <= paired:
+            objs = {it.obj.name: it.obj for it in items}
+            left, right = objs["shoe_0_left"].pose, objs["shoe_0_right"].pose
+            x, y = _spot(left.position[0], left.position[1], yaw_of(left.quaternion), 0.1)
+            right.position, right.quaternion = [x, y, left.position[2]], list(left.quaternion)
+
+    monkeypatch.setattr(W, "place", place_paired)
+    t = get_task(TASK)
+    paired = 1
+    layout = t.build(np.random.default_rng(0), 0, W.AssetWriter(tmp_path / "a"))
+    assert len(calls) == 2
+    st = SceneState(
+        {o.name: ObjectState(list(o.pose.position), list(o.pose.quaternion)) for o in layout.objects}
+    )
+    assert not any(t.paired(st, pair) for pair in layout.goal["pairs"])
+    paired, calls[:] = PS.LAYOUT_TRIES, []
+    with pytest.raises(StageError, match="already paired"):
+        t.build(np.random.default_rng(0), 0, W.AssetWriter(tmp_path / "b"))
