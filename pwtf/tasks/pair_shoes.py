@@ -4,7 +4,8 @@ Two pairs of shoes, a colour per pair; each shoe is a left or a right (mirror-im
 Success: in each pair the two shoes stand upright, point the same way (within
 :data:`YAW_TOL`) and stand side by side with the left shoe on the left: the right shoe's centre
 :data:`SIDE` metres to the left shoe's right, give or take, and level with it (within
-:data:`LEVEL_TOL` along the shoes). Anti-parallel, swapped or mixed pairs fail.
+:data:`LEVEL_TOL` along the shoes), both put down (neither touching the robot). Anti-parallel,
+swapped, mixed or still-held pairs fail.
 """
 
 from __future__ import annotations
@@ -289,6 +290,10 @@ class PairShoes(Task):
     @staticmethod
     def paired(state: SceneState, pair: dict) -> bool:
         side, along, dyaw = _relative(state, pair["left"], pair["right"])
+        # Paired means put down: a shoe still in the hand (the suite's twins "paired" a shoe held
+        # 5-6 cm over the table, which the ground-truth world then set down outside the tolerances).
+        if state.touching(pair["left"], "robot") or state.touching(pair["right"], "robot"):
+            return False
         return bool(
             _upright(state, pair["left"])
             and _upright(state, pair["right"])

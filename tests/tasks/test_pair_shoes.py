@@ -85,6 +85,15 @@ def test_near_misses(worlds, client):
     # Only one pair done: half way.
     st = _arrange(lw, {**pair(a, "shoe_0_left", "shoe_0_right"), "shoe_1_right": (0.75, 0.2, -1.0)})
     assert not t.success(st, g) and t.progress(st, g) >= 0.45
+    # Still in the hand: the good arrangement with a shoe touching the robot is not put down.
+    import dataclasses
+
+    from pwtf.tasks.state import Contact
+
+    st = _arrange(lw, good)
+    held = Contact(*sorted(("shoe_1_right", "robot")), 20.0, 0.0, fingers=2, pinched=True)
+    assert not t.success(dataclasses.replace(st, contacts=[*st.contacts, held]), g)
+    assert t.success(st, g)
 
 
 def test_scripted_franka_one_seed(worlds, client):
