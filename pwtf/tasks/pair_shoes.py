@@ -64,6 +64,11 @@ shoe carried low pushed its partner away, in the suite."""
 WRIST_LIMIT = 2.8973 - 0.25
 """|panda_joint7| the plan keeps to (the joint's limit less a margin; the arm's other joints
 turn the hand a little too). The hand's yaw turns by about minus the wrist joint's turn."""
+MIN_REACH = 0.29
+"""Horizontal distance (m) from the robot base the scripted solution keeps a shoe's spot beyond:
+pointing down at table height the Franka's elbow (panda_joint4) folds to its limit and IK misses
+at 0.23-0.26 m (a straight sweep in toward the base, every direction and hand yaw tried); a spot
+0.263 m away missed its descent by 22 mm."""
 TURN_STEP, MOVE_STEP = 0.2, 0.1
 """An action's bounds (rad, m), to count a plan's steps (see :data:`pwtf.sim.actions.ACTION_SCALE`)."""
 
@@ -386,10 +391,14 @@ class PairShoes(Task):
                 plan.append(Waypoint("move", tuple(start + t * (pos - start)), q, speed=speed))
             cur["pos"], cur["yaw"] = pos, yaw
 
+        base = np.asarray(world.robot.base_pose.position[:2], float)
+
         def free(centre, yaw, name, skip) -> bool:
             x, y = centre[0], centre[1]
             if not (0.3 < x < 0.85 and -0.33 < y < 0.35):
                 return False
+            if float(np.hypot(*(np.asarray(centre[:2], float) - base))) < MIN_REACH:
+                return False  # too near the base: the arm cannot fold to put the shoe down there
             rect = (np.asarray(centre[:2]), yaw, sizes[name])
             return all(
                 not _overlap(rect, (pz[n][0][:2], pz[n][1], sizes[n]), 0.015) for n in sizes if n not in skip

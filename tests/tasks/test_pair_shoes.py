@@ -100,6 +100,22 @@ def test_scripted_franka_one_seed(worlds, client):
     assert run_scripted(TASK, worlds, [0], client) == [True]
 
 
+def test_scripted_spots_stay_in_reach(worlds, client):
+    """No layout's scripted plan moves the hand nearer the robot base than the arm can fold to
+    (seed 3 put a shoe down 0.263 m from it, where IK missed by 22 mm)."""
+    from pwtf.tasks.pair_shoes import MIN_REACH
+
+    t = get_task(TASK)
+    for seed in worlds:
+        lw = load(worlds, seed, client, robot=True)
+        base = np.asarray(lw.world.robot.base_pose.position[:2])
+        plan = t.scripted_solution(lw.world, capture(lw))
+        near = min(float(np.hypot(*(np.asarray(w.position[:2]) - base))) for w in plan if w.kind == "move")
+        assert near >= MIN_REACH, (seed, near)
+        lw.robot.close()
+        p.resetSimulation(physicsClientId=client)
+
+
 @pytest.mark.slow
 def test_scripted_franka_five_seeds(worlds, client):
     wins = run_scripted(TASK, worlds, SEEDS, client)
