@@ -39,6 +39,9 @@ twin:
     - power_strip
     materials:
       charger: electronics
+    plugs:
+      charger:
+        into: power_strip
   gt:
     materials:
       charger: electronics

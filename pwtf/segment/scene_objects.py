@@ -7,7 +7,8 @@ twin cuts it out as a jointed link), which named parts of a static object are bo
 (``twin.build.parts``: the bars of a xylophone, a click, size and thickness each; the twin cuts
 each out as a static body of that name, so contacts are per bar), what the movable
 ones are made of (``twin.build.materials`` and ``twin.gt.materials``: their masses are volume x
-that material's density, :mod:`pwtf.twin.materials`) and gives one
+that material's density, :mod:`pwtf.twin.materials`), which movable ones are plugged into
+another (``twin.build.plugs``: the twin holds them by a break-away joint) and gives one
 **click** per object (``segment.points``: a 3-D point in the table frame on or near it), which
 names the candidate nearest to it whenever the naming critic declines (the default ``oracle``
 critic always does; an ``openai`` VLM picks from numbered crops instead).
@@ -66,6 +67,13 @@ TASK_MATERIALS: dict[str, dict[str, str]] = {
     "play_drum": {"drum_stick": "wood"},
     "lowest_tune": {"drum_stick": "wood"},
     "unplug_charger": {"charger": "electronics"},
+}
+
+# task -> {movable object: what the user says it is plugged into} (pwtf.twin.reconstruct.PlugSpec):
+# the twin holds it there by a break-away joint at the reconstruction's guess of the pull (not the
+# world's true hold).
+TASK_PLUGS: dict[str, dict[str, dict]] = {
+    "unplug_charger": {"charger": {"into": "power_strip"}},
 }
 
 # task -> {joint name: what the user says about a moving part of a static target}: a click on it
@@ -221,6 +229,8 @@ def scene_objects(task: str, seed: int, distractors: int = 0, boards: dict[str, 
             build["joints"][name] = j
     if parts:
         build["parts"] = parts
+    if task in TASK_PLUGS:
+        build["plugs"] = {name: dict(spec) for name, spec in TASK_PLUGS[task].items()}
     if build:
         out["twin"] = {"build": build}
     if materials:  # the ground-truth twin guesses masses the same way

@@ -31,6 +31,11 @@ Per object (from :func:`pwtf.segment.segment`):
   click, a size and a thickness each, :class:`PartRegion`) are cut out of its solid like jointed
   parts, but each becomes its own static body named as the part (``objects/<part>/``, its own hull
   and Gaussians), so contacts are per part.
+* **plugs** — a movable object the user says is plugged into another (``plugs``: a charger in its
+  power strip, :class:`PlugSpec`) is held where it was seen by a break-away joint to it
+  (:class:`pwtf.schemas.BreakableJoint`) that gives way above a guessed pull, as the ground-truth
+  twin's plug does above its true one. Without it the twin's charger is a free body resting on
+  the strip, so any touch "unplugs" it there.
 
 The background (everything else, with the table patched under the objects) is one static body:
 a thick box under the table plane plus the background's parts above the table as a concave mesh.
@@ -139,6 +144,30 @@ class JointRegion(PartRegion):
 
 
 @dataclass
+class PlugSpec:
+    """A movable object held in another until pulled out (a charger in its power strip's socket),
+    **user-supplied**: conf/objects/<scene>.yaml ``twin.build.plugs.<object>``. The twin holds the
+    object where the scan saw it by a break-away joint to ``into``; a reconstruction cannot weigh the
+    hold, so ``break_force`` is a guess (a wall socket takes roughly 10-40 N to withdraw a plug)."""
+
+    into: str
+    """The object it is plugged into (usually static)."""
+    break_force: float = 20.0
+    """Pull, newtons, above which it comes out. 20 N sits mid-range for sockets; a guess above the
+    true hold makes the planner pull harder than needed, one below lets it plan pulls that fail."""
+    axis: list[float] = field(default_factory=lambda: [0.0, 0.0, 1.0])
+    """Direction of pulling out, table frame (up, out of a socket that faces up); empty: any pull."""
+
+    def validate(self, name: str) -> None:
+        if not self.into or self.into == name:
+            raise ValueError(f"twin plug '{name}': 'into' must name another object")
+        if not self.break_force > 0:
+            raise ValueError(f"twin plug '{name}': break_force must be > 0 N, got {self.break_force}")
+        if self.axis and (len(self.axis) != 3 or np.linalg.norm(self.axis) == 0):
+            raise ValueError(f"twin plug '{name}': axis must be empty or a non-zero 3-vector")
+
+
+@dataclass
 class TwinBuildConfig:
     """How the twin is built from the segmented scene mesh (conf key ``twin.build``). Metres."""
 
@@ -222,6 +251,9 @@ class TwinBuildConfig:
     of a xylophone). Each is cut out of its object's solid as its own static body of that name,
     with its own collision hull, Gaussians and contacts (``objects/<part name>/``; metrics.json
     ``part_of``). Empty: no object is split into bodies."""
+    plugs: dict[str, PlugSpec] = field(default_factory=dict)
+    """User-supplied: movable object -> :class:`PlugSpec` (what it is plugged into). Empty: every
+    movable object is free."""
     static: list[str] = field(default_factory=list)
     """Named objects that stay put (a drum, a power strip, a keyboard on the desk): static bodies
     in the twin (mass 0). The rest are movable rigid bodies."""
@@ -264,6 +296,10 @@ class TwinBuildConfig:
         validate(self.materials, self.densities)
         for name, jr in self.joints.items():
             jr.validate(name)
+        for name, plug in self.plugs.items():
+            plug.validate(name)
+            if name in self.static:
+                raise ValueError(f"twin plug '{name}': a static object cannot be unplugged")
         for name, pr in self.parts.items():
             pr.validate(name)
             if pr.object not in self.static:
@@ -1141,6 +1177,45 @@ def static_part_body(
     return b, stats
 
 
+def attach_plugs(objects: list[TwinObject], plugs: dict[str, PlugSpec]) -> None:
+    """Give each plugged object a break-away joint ``plug`` to what it is plugged into, connected
+    at the poses the twin has them in (the child's URDF frame in the parent's)."""
+    import pybullet as p
+
+    by_name = {o.name: o for o in objects}
+    for name, plug in plugs.items():
+        for needed in (name, plug.into):
+            if needed not in by_name:
+                raise StageError(
+                    STAGE,
+                    f"twin.build.plugs.{name}: no object '{needed}' in the twin (objects: {sorted(by_name)})",
+                    fix="name the segmented objects (segment.movable / segment.targets) in conf/objects/<scene>.yaml",
+                )
+        child, parent = by_name[name], by_name[plug.into]
+        if not child.movable:
+            raise StageError(
+                STAGE,
+                f"twin.build.plugs.{name}: '{name}' is not movable in the twin",
+                fix="a plugged object must be movable: remove it from twin.build.static",
+            )
+        inv_pos, inv_quat = p.invertTransform(parent.pose.position, parent.pose.quaternion)
+        pos, quat = p.multiplyTransforms(inv_pos, inv_quat, child.pose.position, child.pose.quaternion)
+        axis = []
+        if plug.axis:
+            R = np.array(p.getMatrixFromQuaternion(parent.pose.quaternion)).reshape(3, 3)
+            a = R.T @ np.asarray(plug.axis, float)
+            axis = (a / np.linalg.norm(a)).tolist()
+        child.breakable_joints.append(
+            schemas.BreakableJoint(
+                name="plug",
+                parent=plug.into,
+                pose=Pose(list(pos), list(quat)),
+                break_force=float(plug.break_force),
+                axis=axis,
+            )
+        )
+
+
 def build_twin(
     seg: Segmentation,
     gaussians,
@@ -1393,6 +1468,7 @@ def build_twin(
         )
         for b in built
     ]
+    attach_plugs(objects, cfg.plugs)
     twin = Twin(
         scene=scene,
         source="reconstruction",

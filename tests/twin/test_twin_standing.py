@@ -194,3 +194,54 @@ def test_a_basket_floor_left_in_the_background_does_not_kick_the_basket(tmp_path
         f"\nbasket settles {settle:.2f} mm; background collision faces {stats.get('background_collision_faces', 0)}"
     )
     assert settle < 1.0, settle
+
+
+def _pull_up(tw, name: str, force_n: float, steps: int = 60) -> float:
+    """Pull ``name`` straight up with ``force_n`` (on top of its weight) for ``steps`` steps;
+    return how far it rose (mm)."""
+    import pybullet as p
+
+    body, cid = tw.bodies[name], tw.client
+    z0 = p.getBasePositionAndOrientation(body, physicsClientId=cid)[0][2]
+    mass = p.getDynamicsInfo(body, -1, physicsClientId=cid)[0]
+    for _ in range(steps):
+        pos = p.getBasePositionAndOrientation(body, physicsClientId=cid)[0]
+        p.applyExternalForce(body, -1, [0, 0, force_n + 9.81 * mass], pos, p.WORLD_FRAME, physicsClientId=cid)
+        tw.lw.step()
+    return (p.getBasePositionAndOrientation(body, physicsClientId=cid)[0][2] - z0) * 1000
+
+
+@pytest.mark.parametrize("plugged", [False, True])
+def test_a_plugged_charger_holds_until_pulled_past_its_guessed_force(tmp_path, plugged):
+    """twin.build.plugs: the charger the user says is plugged in is held by a break-away joint to
+    the strip (as the ground-truth twin's true plug is); without it a 5 N tug lifts it out."""
+    from pwtf import schemas
+    from pwtf.twin.load import load
+
+    plugs = {"charger": R.PlugSpec(into="power_strip", break_force=20.0)} if plugged else {}
+    cfg = R.ReconstructConfig(static=["power_strip"], decomposition="vhacd", plugs=plugs)
+    twin, _, _ = R.build_twin(charger_on_strip(0.004), None, tmp_path, "charger_test", cfg)
+    schemas.save(tmp_path / "twin.json", twin)
+    charger = next(
+        o for o in schemas.load(tmp_path / "twin.json", schemas.Twin).objects if o.name == "charger"
+    )
+    assert len(charger.breakable_joints) == int(plugged)
+    tw = load(tmp_path / "twin.json")
+    try:
+        if not plugged:
+            assert _pull_up(tw, "charger", 5.0) > 20.0
+            return
+        (joint,) = tw.lw.breakables.values()
+        assert joint.connected and tw.settle_stats["displacement_mm"]["charger"] < 1.0
+        assert _pull_up(tw, "charger", 10.0) < 1.0 and joint.connected  # half the guess: it holds
+        assert _pull_up(tw, "charger", 30.0) > 20.0 and not joint.connected  # 1.5x: it comes out
+    finally:
+        tw.close()
+
+
+def test_a_plug_into_an_unknown_object_names_the_config_key(tmp_path):
+    from pwtf.io import StageError
+
+    cfg = R.ReconstructConfig(static=["power_strip"], plugs={"charger": R.PlugSpec(into="socket")})
+    with pytest.raises(StageError, match="twin.build.plugs.charger: no object 'socket'"):
+        R.build_twin(charger_on_strip(0.004), None, tmp_path, "charger_test", cfg)
