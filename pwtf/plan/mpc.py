@@ -340,6 +340,22 @@ def rename_state(
     )
 
 
+def twin_goal(
+    task, goal: dict, twin_json, names: Mapping[str, str], axes: Mapping[str, float] | None = None
+) -> dict:
+    """The task's goal bound to the twin (:meth:`pwtf.tasks.base.Task.bind`) from the twin's own
+    settled state before any action, in the goal's names: what the oracle and the twin's success
+    check read. Reads nothing of the ground truth but the goal."""
+    from pwtf.tasks.state import capture
+    from pwtf.twin.load import load
+
+    tw = load(twin_json)
+    try:
+        return task.bind(goal, rename_state(capture(tw.lw), names, axes))
+    finally:
+        tw.close()
+
+
 def state_from_outcome(d: Mapping[str, Any]) -> SceneState:
     """Inverse of :meth:`RolloutResult.outcome` (the part a SceneState holds)."""
     return SceneState(
@@ -853,9 +869,10 @@ def plan(
     names = role_name_map(world, twin)
     check_goal_names(world, twin, names, twin_json)
     axes = object_axes(twin, twin_json)
-    critic = make_critic(critic_cfg, score_fn=oracle_score_fn(task, world.goal, names, axes))
+    goal = twin_goal(task, world.goal, twin_json, names, axes)
+    critic = make_critic(critic_cfg, score_fn=oracle_score_fn(task, goal, names, axes))
     if hasattr(critic, "set_stages"):  # the oracle's subtasks: the task's progress stages
-        critic.set_stages(task.subtasks(world.goal), oracle_stage_fn(task, world.goal, names, axes))
+        critic.set_stages(task.subtasks(goal), oracle_stage_fn(task, goal, names, axes))
     if hasattr(critic, "set_action_subspace"):  # the oracle's locks: what the task needs
         critic.set_action_subspace(not task.needs_rotation, not task.needs_fingers, task.keep_closed)
     cfg = cfg or MpcConfig()
@@ -864,7 +881,7 @@ def plan(
         twin_json,
         critic,
         task,
-        world.goal,
+        goal,
         out_dir,
         cfg,
         world.instruction,

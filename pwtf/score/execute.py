@@ -921,6 +921,8 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
                 )
         gt_start = capture(lw)
         twin_start = rename_state(capture(tw.lw), inp.names, inp.axes)
+        # Each world's criterion against its own start (Task.bind): the twin's as the planner had it.
+        goal_gt, goal_twin = task.bind(goal, gt_start), task.bind(goal, twin_start)
         limits = check_limits(inp.targets, lw.robot, cfg.limit_tolerance_rad)
         # Joint velocity limits: slow the commanded trajectory down (or refuse it), see ScoreConfig.
         vmax = joint_speed_limits(lw.robot) * cfg.joint_speed_fraction
@@ -944,7 +946,7 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
             instruction=ep.instruction,
             success=False,
             reason="",
-            final_progress=float(task.progress(gt_start, goal)),
+            final_progress=float(task.progress(gt_start, goal_gt)),
             success_step=None,
             twin_success=False,
             twin_final_progress=None,
@@ -1030,10 +1032,10 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
                     subtask=plan_step.subtask,
                     view=plan_step.view,
                     rows=int(len(rows)),
-                    success=bool(task.success(gt_state, goal)),
-                    progress=float(task.progress(gt_state, goal)),
-                    twin_success=bool(task.success(twin_state, goal)),
-                    twin_progress=float(task.progress(twin_state, goal)),
+                    success=bool(task.success(gt_state, goal_gt)),
+                    progress=float(task.progress(gt_state, goal_gt)),
+                    twin_success=bool(task.success(twin_state, goal_twin)),
+                    twin_progress=float(task.progress(twin_state, goal_twin)),
                     episode_success_in_twin=plan_step.success_in_twin,
                     irreversible=irreversible_results(gt_state, world, cfg.fall_margin_m),
                     broken=sorted(gt_now),
@@ -1093,15 +1095,15 @@ def execute_in_world(world_json, episode_dir, cfg: ScoreConfig | None = None) ->
             twin_ok = any(s.twin_success for s in result.steps)
         if not result.steps and not limits:
             # Nothing executed: judge the start state (a task already solved stays solved).
-            gt_ok = bool(task.success(gt_start, goal))
-            twin_ok = bool(task.success(twin_start, goal))
-            result.twin_final_progress = float(task.progress(twin_start, goal))
+            gt_ok = bool(task.success(gt_start, goal_gt))
+            twin_ok = bool(task.success(twin_start, goal_twin))
+            result.twin_final_progress = float(task.progress(twin_start, goal_twin))
         if limits and ep.steps:
             # The arm refuses the trajectory; the twin's verdict is still worth reporting.
             twin_states = _twin_states(tw, inp, source, state_files, cfg)
-            verdicts = [bool(task.success(s, goal)) for s in twin_states]
+            verdicts = [bool(task.success(s, goal_twin)) for s in twin_states]
             twin_ok = verdicts[-1] if cfg.success_when == "final" else any(verdicts)
-            result.twin_final_progress = float(task.progress(twin_states[-1], goal))
+            result.twin_final_progress = float(task.progress(twin_states[-1], goal_twin))
         result.twin_success = twin_ok
         if limits:
             result.success = False

@@ -37,6 +37,15 @@ class Task:
     def success(self, state: SceneState, goal: dict) -> bool:
         raise NotImplementedError
 
+    def bind(self, goal: dict, start: SceneState) -> dict:
+        """The goal for one world (the ground-truth world or a twin, names already the goal's)
+        from that world's own state before any action. A criterion that compares with how things
+        were at the start (a charger against the seat it started in) records it here in that
+        world's frames: a reconstructed twin's object frames are not the assets' (its origins sit
+        at the reconstructed solids, not where the asset's URDF puts them), so offsets written in
+        the assets' frames do not carry over. Default: the goal as it is."""
+        return goal
+
     def progress(self, state: SceneState, goal: dict) -> float:
         """Dense score in [0, 1]; 1 when the goal is reached."""
         raise NotImplementedError

@@ -53,13 +53,27 @@ class UnplugCharger(Task):
         goal = {"type": "unplug", "object": "charger", "socket_of": "power_strip", **info}
         return Layout([strip.obj, plug.obj] + [d.obj for d in extra], [], goal)
 
+    def bind(self, goal: dict, start: SceneState) -> dict:
+        """Record where the charger starts in the strip's frame (``start_local``): plugged in, that is
+        its seat, in this world's frames. A reconstructed twin's charger and strip frames sit at
+        their solids (the charger's above the strip's top, the strip's mid-height), not at the
+        asset's socket floor and base, so the asset's ``socket_offset`` put the twin's charger
+        2-3 cm "out" before anything moved (every full-method plan "succeeded" in 1 step there)."""
+        plug, strip = start.objects[goal["object"]], start.objects[goal["socket_of"]]
+        start_local = rot(strip.quaternion).T @ (np.asarray(plug.position) - np.asarray(strip.position))
+        return {**goal, "start_local": [float(v) for v in start_local]}
+
     @staticmethod
     def measure(state: SceneState, goal: dict) -> tuple[float, float]:
-        """(core bottom's height above the strip's top, horizontal distance from the socket)."""
+        """(core bottom's height above the strip's top, horizontal distance from the socket).
+        With ``start_local`` (:meth:`bind`): measured from where the charger started, seated."""
         plug, strip = state.objects[goal["object"]], state.objects[goal["socket_of"]]
-        local = rot(strip.quaternion).T @ (
-            np.asarray(plug.position) - point(strip.position, strip.quaternion, goal["socket_offset"])
-        )
+        rel = rot(strip.quaternion).T @ (np.asarray(plug.position) - np.asarray(strip.position))
+        if "start_local" in goal:  # the seat as this world had it: seat height over the floor kept
+            seat_gap = goal["seat"][2] - goal["socket_offset"][2]
+            local = rel - np.asarray(goal["start_local"]) + [0.0, 0.0, seat_gap]
+        else:
+            local = rel - np.asarray(goal["socket_offset"])
         return float(local[2] - goal["socket_depth"]), float(np.hypot(local[0], local[1]))
 
     def success(self, state: SceneState, goal: dict) -> bool:

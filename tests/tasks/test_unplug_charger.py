@@ -177,3 +177,32 @@ def test_scripted_franka_five_seeds(worlds, client):
     wins = run_scripted(TASK, worlds, SEEDS, client)
     print("unplug_charger scripted", wins)
     assert sum(wins) >= 4, wins
+
+
+def test_bound_goal_measures_from_the_start_in_a_twins_own_frames(worlds, client):
+    """A reconstructed twin's frames sit at its solids: the charger's above the strip's top, the
+    strip's at mid-height (unplug_charger_s0's ci twin: 2-3 cm from the assets'). Against the
+    assets' socket offset the seated charger already counted as out; bound to the twin's start
+    (Task.bind) it is seated, and comes out as in the world."""
+    from pwtf.tasks.state import ObjectState
+
+    t = get_task(TASK)
+    lw = load(worlds, 0, client)
+    g, start = lw.world.goal, capture(lw)
+
+    def shifted(state, dz_plug, lift=0.0):
+        objs = dict(state.objects)
+        for name, dz in (("charger", dz_plug + lift), ("power_strip", 0.0175)):
+            o = objs[name]
+            objs[name] = ObjectState([o.position[0], o.position[1] + 0.004, o.position[2] + dz], o.quaternion)
+        return type(state)(objects=objs, joints=state.joints, contacts=state.contacts, robot=state.robot)
+
+    twin_start = shifted(start, 0.045)  # the twin's charger frame at its brick's centre
+    assert t.success(twin_start, g)  # the assets' offsets: "out" before anything moved
+    bound = t.bind(g, twin_start)
+    assert not t.success(twin_start, bound) and t.progress(twin_start, bound) < 0.3
+    assert t.measure(twin_start, bound) == pytest.approx(t.measure(start, g), abs=1e-6)
+    assert not t.success(shifted(start, 0.045, lift=0.018), bound)  # core still in the recess
+    assert t.success(shifted(start, 0.045, lift=0.025), bound)  # out by 1.3 cm over the top
+    # In the world, bound to its own start, the criterion is the one it was.
+    assert t.measure(start, t.bind(g, start)) == pytest.approx(t.measure(start, g), abs=1e-6)
