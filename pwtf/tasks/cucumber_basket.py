@@ -58,9 +58,19 @@ class CucumberBasket(Task):
     def _target(basket_pos, floor_z) -> np.ndarray:
         return np.asarray(basket_pos, float) + [0.0, 0.0, floor_z + 0.02]
 
+    def bind(self, goal: dict, start: SceneState) -> dict:
+        """The basket's frame height at the start: its floor and rim are given from its bottom
+        (see :func:`pwtf.tasks.more_common.bind_frame_heights`)."""
+        from pwtf.tasks.more_common import bind_frame_heights
+
+        return bind_frame_heights(goal, start, [goal["container"]])
+
     def success(self, state: SceneState, goal: dict) -> bool:
+        from pwtf.tasks.more_common import frame_height
+
         obj, box = state.objects[goal["object"]], state.objects[goal["container"]]
         local = _in_frame(obj.position, box.position, box.quaternion)
+        local[2] += frame_height(goal, goal["container"])  # from the basket's bottom
         hx, hy = goal["inner_half_extents"]
         inside = abs(local[0]) < hx and abs(local[1]) < hy and goal["floor_z"] < local[2] < goal["rim_z"]
         # "In the basket" means resting there: not still held by the gripper.
@@ -71,7 +81,7 @@ class CucumberBasket(Task):
         distance over the whole table, the fingers turned across it), holds it, carries it above
         the rim to over the basket and lowers it in; 1.0 only on success (released inside).
         See :func:`pwtf.tasks.more_common.staged`."""
-        from pwtf.tasks.more_common import approach, funnel_cost, holding, staged
+        from pwtf.tasks.more_common import approach, frame_height, funnel_cost, holding, staged
 
         if self.success(state, goal):
             return 1.0
@@ -83,7 +93,7 @@ class CucumberBasket(Task):
             # Resting in the basket but still touched: open the fingers (success) is all that is left.
             return staged(False, approach(state, grasp, _yaw(obj.quaternion)), 0.0)
         hx, hy = goal["inner_half_extents"]
-        target = self._target(b, goal["floor_z"]) + [0.0, 0.0, 0.01]
+        target = self._target(b, goal["floor_z"] - frame_height(goal, goal["container"])) + [0.0, 0.0, 0.01]
         clear = goal["rim_z"] - goal["floor_z"] + 0.05
         cost = funnel_cost(c, target, clear, 0.5 * min(hx, hy))
         d0 = goal.get("start_distance_xy", goal["start_distance"]) + clear

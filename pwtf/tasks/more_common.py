@@ -24,6 +24,21 @@ def point(position, quat, offset) -> np.ndarray:
     return np.asarray(position, float) + rot(quat) @ np.asarray(offset, float)
 
 
+def bind_frame_heights(goal: dict, start: SceneState, names) -> dict:
+    """``goal`` with ``frame_heights``: how far each of ``names``' frames sits above the table at
+    the start (for :meth:`pwtf.tasks.base.Task.bind`). The assets' frames are at their bottoms
+    (about 1 mm up once settled); a reconstructed twin's at its solid's centre of mass (a cup's
+    4 cm up), so an offset the goal gives from the bottom (a cup's mouth, a pot's rim, a basket's
+    floor) is taken from the frame's own start height instead."""
+    return {**goal, "frame_heights": {n: float(start.objects[n].position[2]) for n in names}}
+
+
+def frame_height(goal: dict, name: str) -> float:
+    """``name``'s frame height above the table at the start (:func:`bind_frame_heights`); 0 for
+    an unbound goal (the assets' frames, at their bottoms)."""
+    return float(goal.get("frame_heights", {}).get(name, 0.0))
+
+
 def poses(world: World, state: SceneState | None) -> dict:
     """name -> (position, quaternion), from ``state`` where given, else world.json."""
     out = {o.name: (list(o.pose.position), list(o.pose.quaternion)) for o in world.objects}

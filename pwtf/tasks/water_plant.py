@@ -59,14 +59,21 @@ class WaterPlant(Task):
         }
         return Layout([pot.obj, cup.obj] + [d.obj for d in extra], [], goal)
 
+    def bind(self, goal: dict, start: SceneState) -> dict:
+        """The cup's and the pot's frame heights at the start: the mouth and the rim are given
+        from their bottoms (see :func:`pwtf.tasks.more_common.bind_frame_heights`)."""
+        from pwtf.tasks.more_common import bind_frame_heights
+
+        return bind_frame_heights(goal, start, [goal["object"], goal["target"]])
+
     @staticmethod
     def measure(state: SceneState, goal: dict) -> tuple[float, float, float]:
         """(mouth's horizontal distance from the pot axis, mouth height above the rim, tilt)."""
         cup, pot = state.objects[goal["object"]], state.objects[goal["target"]]
-        mouth = point(cup.position, cup.quaternion, [0, 0, goal["cup_height"]])
+        mouth = point(cup.position, cup.quaternion, [0, 0, _above_frame(goal, "object", goal["cup_height"])])
         axis = rot(cup.quaternion)[:, 2]
         tilt = math.acos(float(np.clip(axis[2], -1.0, 1.0)))
-        rim = point(pot.position, pot.quaternion, [0, 0, goal["rim_z"]])
+        rim = point(pot.position, pot.quaternion, [0, 0, _above_frame(goal, "target", goal["rim_z"])])
         return float(np.hypot(*(mouth[:2] - rim[:2]))), float(mouth[2] - rim[2]), tilt
 
     def success(self, state: SceneState, goal: dict) -> bool:
@@ -84,11 +91,17 @@ class WaterPlant(Task):
             return 1.0
         d, h, tilt = self.measure(state, goal)
         cup, pot = state.objects[goal["object"]], state.objects[goal["target"]]
-        grasp = point(cup.position, cup.quaternion, [0, 0, goal["cup_height"] - 0.02])
+        grasp = point(
+            cup.position, cup.quaternion, [0, 0, _above_frame(goal, "object", goal["cup_height"] - 0.02)]
+        )
         if not holding(state, goal["object"], grasp):
             return staged(False, approach(state, grasp), 0.0)
-        mouth = point(cup.position, cup.quaternion, [0, 0, goal["cup_height"]])
-        rim = point(pot.position, pot.quaternion, [0, 0, goal["rim_z"] + goal["cup_height"] + POUR_CLEAR])
+        mouth = point(cup.position, cup.quaternion, [0, 0, _above_frame(goal, "object", goal["cup_height"])])
+        rim = point(
+            pot.position,
+            pot.quaternion,
+            [0, 0, _above_frame(goal, "target", goal["rim_z"]) + goal["cup_height"] + POUR_CLEAR],
+        )
         cost = funnel_cost(mouth, rim, 0.05, 0.5 * goal["rim_radius"])
         cost += POT_CONTACT_W * float(state.touching(goal["object"], goal["target"]))
         carried = 1.0 - cost / (goal["start_distance_xy"] + 0.3)
@@ -123,3 +136,10 @@ class WaterPlant(Task):
             Waypoint("move", (px, py, carry), tip, speed=0.1),
             Waypoint("wait", steps=60),
         ]
+
+
+def _above_frame(goal: dict, role: str, height: float) -> float:
+    """``height`` over the bottom of the goal's ``role`` object, as an offset from its frame."""
+    from pwtf.tasks.more_common import frame_height
+
+    return height - frame_height(goal, goal[role])

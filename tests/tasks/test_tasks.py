@@ -232,3 +232,28 @@ def test_same_seed_same_world(worlds, tmp_path):
     for f in (root / "objects").rglob("*"):
         if f.is_file():
             assert (tmp_path / "again" / f.relative_to(root)).read_bytes() == f.read_bytes(), f
+
+
+def test_cucumber_on_the_rim_stays_out_in_a_twins_own_frames(worlds, client):
+    """cucumber_basket_s0's default twin has the basket's frame 1.7 cm over its bottom, which
+    lifted the assets' floor-to-rim band by as much there: a cucumber lying on the rim (its centre
+    within 2 cm over it) counted as inside. Bound to the twin's start (Task.bind) it does not."""
+    from pwtf.tasks.state import ObjectState
+
+    t = get_task("cucumber_basket")
+    lw = load(worlds, "cucumber_basket", 0, client)
+    g = lw.world.goal
+    start = capture(lw)
+    pos, R, quat = _basket_frame(lw)
+    r = next(o for o in lw.world.objects if o.name == "cucumber").pose.position[2]
+    _put(lw, "cucumber", [0.0, 0.0, g["rim_z"] + r - 0.004], quat, pos, R)  # sunk 4 mm into the rim
+    on_rim = capture(lw)
+
+    def twin(state):
+        b = state.objects["basket"]
+        objs = {**state.objects, "basket": ObjectState([*b.position[:2], b.position[2] + 0.017], b.quaternion)}
+        return type(state)(objects=objs, joints=state.joints, contacts=state.contacts, robot=state.robot)
+
+    assert not t.success(on_rim, g) and t.success(twin(on_rim), g)
+    assert not t.success(twin(on_rim), t.bind(g, twin(start)))
+    assert not t.success(on_rim, t.bind(g, start))

@@ -98,3 +98,41 @@ def test_progress_carries_the_cup_clear_of_the_pot(worlds, client):
     clear = held_at(top + g["cup_height"] + 0.02)  # its bottom 2 cm above the rim
     assert clear > inside + 0.02, (clear, inside)
     assert held_at(top + g["cup_height"] + 0.02, touching_pot=True) < clear
+
+
+def _refit(state, name, up):
+    """``state`` with ``name``'s frame moved ``up`` metres along its own z (a reconstructed twin's
+    frame at the solid's centre instead of the asset's at its bottom)."""
+    from pwtf.tasks.more_common import rot
+    from pwtf.tasks.state import ObjectState
+
+    o = state.objects[name]
+    pos = np.asarray(o.position) + rot(o.quaternion) @ [0.0, 0.0, up]
+    objs = {**state.objects, name: ObjectState(pos.tolist(), o.quaternion)}
+    return type(state)(objects=objs, joints=state.joints, contacts=state.contacts, robot=state.robot)
+
+
+def test_bound_goal_reads_mouth_and_rim_in_a_twins_own_frames(worlds, client):
+    """water_plant_s0's default twin has the cup's frame 4.2 cm and the pot's 4.5 cm above their
+    bottoms. Against the assets' offsets a pour 70 degrees over the pot missed there (the mouth
+    read 3-4 cm off sideways); bound to the twin's start (Task.bind) it reads as in the world."""
+    t = get_task(TASK)
+    lw = load(worlds, 2, client)
+    g = lw.world.goal
+    start = capture(lw)
+    pot = np.asarray(start.objects["plant_pot"].position)
+    _hold_cup(lw, pot[:2] + [0.01, 0.0], pot[2] + g["rim_z"] + 0.05, math.radians(70))
+    poured = capture(lw)
+
+    def twin(state):
+        return _refit(_refit(state, "cup", 0.042), "plant_pot", 0.045)
+
+    assert t.success(poured, g)
+    (d_w, h_w, _), (d_t, h_t, _) = t.measure(poured, g), t.measure(twin(poured), g)
+    assert abs(d_t - d_w) > 0.03 and abs(h_t - h_w) > 0.01  # the assets' offsets, in twin frames
+    bound = t.bind(g, twin(start))
+    assert t.success(twin(poured), bound)
+    world_bound = t.bind(g, start)  # the world's own frames: within its 1 mm of settling
+    assert np.allclose(t.measure(twin(poured), bound), t.measure(poured, world_bound), atol=1e-6)
+    assert np.allclose(t.measure(poured, world_bound), t.measure(poured, g), atol=2e-3)
+    assert not t.success(twin(start), bound)
