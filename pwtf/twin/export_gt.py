@@ -7,10 +7,12 @@ What is copied and what is not:
   limits, springs), the breakable joints (a plug's hold and its break force) and named links, the
   robot spec.
 * **not copied**: the per-seed physical parameters of world.json. A reconstruction cannot measure
-  them either, so the twin estimates them the same way a reconstruction would: mass = volume of
-  the object's watertight surface mesh x its density (the user's ``materials`` / ``densities``
-  entry, see :mod:`pwtf.twin.materials`, else :attr:`GtTwinConfig.density`; convex hull when the
-  mesh is not watertight, the collision AABB when there is no mesh), friction = :attr:`GtTwinConfig.friction`.
+  them either, so the twin estimates them the same way a reconstruction does
+  (:func:`pwtf.twin.materials.estimated_mass`), from the geometry a perfect scan would see: mass =
+  the solid of the object's visual meshes (its convex hull for a material priced by its enclosed
+  volume: a cup) x its density (the user's ``materials`` / ``densities`` entry, else
+  :attr:`GtTwinConfig.density`; the world's surface mesh when the URDF has no visual mesh, the
+  collision AABB when there is neither), friction = :attr:`GtTwinConfig.friction`.
 
 Four standard views (front, left, right, top) look at the workspace centre from a sphere of radius
 ``view_radius_factor`` x the scene radius (see :func:`standard_views`).
@@ -39,11 +41,14 @@ class GtTwinConfig:
     """How the ground-truth twin guesses physics and places its views."""
 
     density: float = 900.0
-    """kg/m^3 for mass = mesh volume x density (plastic / vegetable-like; keeps 0.1-1 kg objects)."""
+    """kg/m^3 for mass = visual solid volume x density (plastic / vegetable-like; keeps 0.1-1 kg objects)."""
     friction: float = 0.9
     """Lateral friction of every object (the paper's twin uses 0.9 dynamic friction)."""
     min_mass: float = 0.01
     """Floor on estimated masses, kg (thin meshes have tiny volumes)."""
+    volume_voxel_m: float = 0.002
+    """Grid on which overlapping visual bodies are united for their solid's volume (a drum stick's
+    head on its handle: 111.28 cm^3 at 2 mm, 111.27 at 0.5 mm, 117.5 summed body by body)."""
     materials: dict[str, str] = field(default_factory=dict)
     """User-supplied object name -> material (pwtf.twin.materials.MATERIALS) replacing ``density``."""
     densities: dict[str, float] = field(default_factory=dict)
@@ -96,18 +101,39 @@ def _urdf_aabb_volume(urdf: Path) -> float:
         p.disconnect(cid)
 
 
-def estimate_mass(obj: WorldObject, world_dir: Path, cfg: GtTwinConfig) -> float:
-    """Mass guessed from geometry alone (never from ``obj.physics``)."""
-    volume = mesh_volume(world_dir / obj.mesh) if obj.mesh else None
-    if volume is None:
-        volume = _urdf_aabb_volume(world_dir / obj.urdf)
-    from pwtf.twin.materials import density_of
+def visual_volumes(world_dir: Path, obj: WorldObject, voxel: float) -> tuple[float, float] | None:
+    """(solid, convex hull) volumes, m^3, of the object's visual meshes (what a scan sees of it,
+    :func:`pwtf.mesh.ground_truth.visual_bodies`): the solid its closed bodies fill, overlaps
+    counted once (:func:`pwtf.twin.metrics.true_solid`); None without visual meshes."""
+    import trimesh
 
+    from pwtf.mesh.ground_truth import visual_bodies
+    from pwtf.twin.metrics import true_solid
+
+    bodies = visual_bodies(world_dir, obj)
+    if not bodies:
+        return None
+    mesh = trimesh.util.concatenate(bodies)
+    lo, hi = mesh.bounds[0] - voxel, mesh.bounds[1] + voxel
+    axes = [np.arange(lo[i], hi[i], voxel) + voxel / 2 for i in range(3)]
+    points = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    solid = true_solid(mesh, points, voxel)[1]
+    return (solid, float(mesh.convex_hull.volume)) if solid > 0 else None
+
+
+def estimate_mass(obj: WorldObject, world_dir: Path, cfg: GtTwinConfig) -> float:
+    """Mass guessed from geometry alone (never from ``obj.physics``), as a reconstruction does."""
+    from pwtf.twin.materials import estimated_mass
+
+    volumes = visual_volumes(world_dir, obj, cfg.volume_voxel_m)
+    if volumes is None:
+        surface = mesh_volume(world_dir / obj.mesh) if obj.mesh else None
+        volume = surface if surface is not None else _urdf_aabb_volume(world_dir / obj.urdf)
+        volumes = (volume, volume)
     try:
-        density = density_of(obj.name, cfg.density, cfg.materials, cfg.densities)[0]
+        return estimated_mass(obj.name, *volumes, cfg.density, cfg.materials, cfg.densities, cfg.min_mass)
     except ValueError as exc:
         raise StageError("twin", str(exc), None, "fix twin.gt.materials / twin.gt.densities") from exc
-    return max(cfg.min_mass, volume * density)
 
 
 def scene_extent(world: World) -> tuple[np.ndarray, float]:

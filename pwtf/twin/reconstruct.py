@@ -16,9 +16,10 @@ Per object (from :func:`pwtf.segment.segment`):
   the support's top, the support's is filled up to there under it and empty above (a seat), and
   the stander starts just clear of the support's collision mesh (:func:`support_of`,
   :func:`stand_lift`).
-* **physics** — mass = solid volume x the object's density: the user's ``materials`` /
-  ``densities`` entry for it (:mod:`pwtf.twin.materials`), else :attr:`ReconstructConfig.density`;
-  friction from the config (never read from any ground truth).
+* **physics** — mass = solid volume (its convex hull's for a material priced by its enclosed
+  volume: a cup) x the object's density: the user's ``materials`` / ``densities`` entry for it
+  (:func:`pwtf.twin.materials.estimated_mass`, as the ground-truth twin), else
+  :attr:`ReconstructConfig.density`; friction from the config (never read from any ground truth).
 * **frame** — the URDF base frame sits at the solid's centre of mass, axes along the table frame;
   the object starts ``clearance_m`` above the table and settles at load.
 * **Gaussians** — a Gaussian belongs to the object whose closed mesh is nearest, if that distance is
@@ -68,6 +69,7 @@ from pwtf.segment.plane import Plane
 from pwtf.segment.stage import STAGE as SEG_STAGE
 from pwtf.segment.stage import Segmentation, load_mesh, picture
 from pwtf.twin.export_gt import GtTwinConfig, standard_views
+from pwtf.twin.materials import estimated_mass
 
 STAGE = "twin"
 
@@ -1302,7 +1304,15 @@ def build_twin(
             method, hulls = "mesh", 0
         else:
             method, hulls = decompose(d / "visual.obj", d / "collision.obj", cfg)
-        mass = max(cfg.min_mass, body.volume * density)
+        mass = estimated_mass(
+            c.name,
+            body.volume,
+            body.mesh.convex_hull.volume,
+            cfg.density,
+            cfg.materials,
+            cfg.densities,
+            cfg.min_mass,
+        )
         inertia = voxel_inertia(body, com, mass)
         children, joints, links, hv_parts, part_frames = [], [], {}, [], []
         for jname, jr, part in split:
