@@ -69,6 +69,18 @@ MIN_REACH = 0.29
 pointing down at table height the Franka's elbow (panda_joint4) folds to its limit and IK misses
 at 0.23-0.26 m (a straight sweep in toward the base, every direction and hand yaw tried); a spot
 0.263 m away missed its descent by 22 mm."""
+SET_DOWN_W = 0.97
+"""Progress of a pair whose mover lies in its place, let go of, while the hand still touches it:
+above the best carry (0.95), so that opening the hand at the spot scores above holding on
+(before, a shoe held in its place scored 0.95 and opening there fell to the approach stage
+unless the hand came clear in the same step: in the suite the carried shoe of the last pair sat
+within the tolerances for up to 6 steps and was never let go)."""
+SET_DOWN_MARGIN = (0.01, 0.01, math.radians(5.0))
+"""How far inside the success tolerances (side, along, heading: m, m, rad) a let-go shoe must lie
+for :data:`SET_DOWN_W`: let go at their edge (side 0.061 m against 0.06) it counted in the twin
+and not in the ground-truth world."""
+REST_TOL = 0.01
+"""Height difference (m) between the pair's shoes under which both rest on the table."""
 TURN_STEP, MOVE_STEP = 0.2, 0.1
 """An action's bounds (rad, m), to count a plan's steps (see :data:`pwtf.sim.actions.ACTION_SCALE`)."""
 
@@ -103,6 +115,26 @@ def _relative(state: SceneState, left: str, right: str) -> tuple[float, float, f
 
 def _upright(state: SceneState, name: str) -> bool:
     return rot(state.objects[name].quaternion)[2, 2] > math.cos(UPRIGHT_TOL)
+
+
+def _in_place(state: SceneState, pair: dict, margin=(0.0, 0.0, 0.0)) -> bool:
+    """The pair's shoes upright, parallel and side by side: the success tolerances, each shrunk
+    by ``margin`` (side, along, heading), whoever touches the shoes."""
+    side, along, dyaw = _relative(state, pair["left"], pair["right"])
+    m_side, m_along, m_yaw = margin
+    return bool(
+        _upright(state, pair["left"])
+        and _upright(state, pair["right"])
+        and abs(dyaw) < YAW_TOL - m_yaw
+        and SIDE[0] + m_side < side < SIDE[1] - m_side
+        and abs(along) < LEVEL_TOL - m_along
+    )
+
+
+def _resting(state: SceneState, pair: dict) -> bool:
+    """Both shoes of the pair at one height (within :data:`REST_TOL`): neither is still lifted."""
+    za, zb = (float(state.objects[pair[side]].position[2]) for side in ("left", "right"))
+    return abs(za - zb) < REST_TOL
 
 
 def _hand(state: SceneState) -> tuple[float, float, float | None]:
@@ -294,18 +326,11 @@ class PairShoes(Task):
 
     @staticmethod
     def paired(state: SceneState, pair: dict) -> bool:
-        side, along, dyaw = _relative(state, pair["left"], pair["right"])
         # Paired means put down: a shoe still in the hand (the suite's twins "paired" a shoe held
         # 5-6 cm over the table, which the ground-truth world then set down outside the tolerances).
         if state.touching(pair["left"], "robot") or state.touching(pair["right"], "robot"):
             return False
-        return bool(
-            _upright(state, pair["left"])
-            and _upright(state, pair["right"])
-            and abs(dyaw) < YAW_TOL
-            and SIDE[0] < side < SIDE[1]
-            and abs(along) < LEVEL_TOL
-        )
+        return _in_place(state, pair)
 
     def success(self, state: SceneState, goal: dict) -> bool:
         return all(self.paired(state, pair) for pair in goal["pairs"])
@@ -316,24 +341,31 @@ class PairShoes(Task):
         fewest steps, the wrist staying inside its range); the open gripper comes down onto it
         turned to the planned grasp yaw (a funnel over the whole table), holds it and carries it to
         its spot beside its partner (parallel, :data:`SPACING` to the correct side), turning it on
-        the way. Mean over pairs, below 1 until success. See :func:`pwtf.tasks.more_common.staged`."""
+        the way; let go of in its place (inside the tolerances by :data:`SET_DOWN_MARGIN`, both
+        shoes resting) it counts :data:`SET_DOWN_W` until the hand comes clear. Mean over pairs,
+        below 1 until success. See :func:`pwtf.tasks.more_common.staged`."""
         if self.success(state, goal):
             return 1.0
         pairs = goal["pairs"]
         done = [self.paired(state, pair) for pair in pairs]
         k = done.index(False)
         _, current = self._current(state, goal, k)
-        score = (sum(done) - done[k] + current) / len(pairs)
-        return float(np.clip(score, 0.0, 0.95 if sum(done) < len(pairs) - 1 else 0.975))
+        score = (sum(done) + current) / len(pairs)
+        # Below 1 until success (a pair let go of in its place scores more than one held there).
+        return float(np.clip(score, 0.0, 0.99))
 
     @staticmethod
     def _current(state: SceneState, goal: dict, k: int) -> tuple[bool, float]:
-        """(the mover is held, the staged progress of pair ``k``); see :meth:`progress`."""
+        """(the put-down subtask is current: the mover is held or let go of in its place, the
+        staged progress of pair ``k``); see :meth:`progress`."""
         from pwtf.tasks.more_common import staged
 
         plan = _plan(state, goal, k)
         m = state.objects[plan.mover]
         _, tilt, _ = _hand(state)
+        pair = goal["pairs"][k]
+        if not plan.held and _resting(state, pair) and _in_place(state, pair, SET_DOWN_MARGIN):
+            return True, SET_DOWN_W  # let go of in its place: only the hand is left to come clear
         if not plan.held:
             cost = _approach_cost(state, _grasp_point(state, plan.mover), plan.grasp_turn, tilt)
             return False, staged(False, 1.0 - cost / APPROACH_NORM, 0.0)
@@ -353,7 +385,8 @@ class PairShoes(Task):
         return out
 
     def current_subtask(self, state: SceneState, goal: dict) -> int:
-        """2 k for the first unpaired pair k while its mover is not held, 2 k + 1 once it is."""
+        """2 k for the first unpaired pair k while its mover is not held, 2 k + 1 once it is (and
+        once it is let go of in its place)."""
         done = [self.paired(state, pair) for pair in goal["pairs"]]
         if all(done):
             return 2 * len(done) - 1

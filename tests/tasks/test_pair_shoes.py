@@ -247,6 +247,38 @@ def test_the_open_hand_turns_to_the_planned_grasp():
     assert t.progress(turned, g) > t.progress(start, g) > t.progress(away, g)
 
 
+def test_letting_go_in_place_scores_above_holding_on():
+    """The last pair's mover held in its place beside its partner: opening the hand there scores
+    above holding on even while a finger still touches the shoe (the suite's planner held such a
+    shoe for 6 steps and never let go), and below success once the hand is clear. Let go of
+    inside the tolerances but not inside their margin, it does not."""
+    import dataclasses
+
+    from pwtf.tasks.state import Contact
+
+    t, g = get_task(TASK), _shoe_goal()
+    paired0 = {"shoe_0_left": (0.8, 0.25, 0.0, 0.0), "shoe_0_right": (0.8, 0.15, 0.0, 0.0)}
+
+    def states(side):
+        shoes = {
+            "shoe_1_left": (0.5, -0.1 + side, 0.0, 0.0),
+            "shoe_1_right": (0.5, -0.1, 0.0, 0.0),
+            **paired0,
+        }
+        held = _hand_state(shoes, "shoe_1_left")
+        touch = Contact(*sorted(("shoe_1_left", "robot")), 2.0, 0.0, fingers=1, pinched=False)
+        robot = dataclasses.replace(held.robot, gripper_width=0.08)
+        let_go = dataclasses.replace(held, contacts=[touch], robot=robot)
+        clear = dataclasses.replace(held, contacts=[], robot=robot)
+        return held, let_go, clear
+
+    held, let_go, clear = states(0.1)
+    assert t.progress(held, g) < t.progress(let_go, g) < t.progress(clear, g) == 1.0
+    assert t.current_subtask(let_go, g) == t.current_subtask(held, g) == 3
+    held, let_go, clear = states(0.065)  # 6.5 cm: within SIDE, not 1 cm inside it
+    assert t.success(clear, g) and t.progress(let_go, g) < t.progress(held, g)
+
+
 # ----------------------------------------------------------------------------- layouts
 
 
