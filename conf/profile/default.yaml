@@ -22,6 +22,12 @@ splat:
   # water_plant_s0 28.60 / 21.08 dB, SSIM 0.936, depth 2.85 mm, chamfer 2.0 mm, 400 s CPU.
   train_width: 320
   eval_width: 344
+  # 5,000 grey seeds above the table (SfM put 35 of 10,710 points near play_drum_s0's drum, so its
+  # surfels grew out of the table's and sat 1-2 cm behind its walls along the rays). Measured on
+  # play_drum_s0 / water_plant_s0 (same poses, one fit each): held-out 28.74 -> 28.90 / 28.84 ->
+  # 28.87 dB, median depth error 3.05 -> 2.6 / 2.87 -> 2.62 mm; twin drum F@5mm 0.50 -> 0.65,
+  # chamfer 7.8 -> 5.3 mm; plant pot F 0.67 -> 0.63, centroid 4.7 -> 2.9 mm; stick and cup the same.
+  init_above_table: 5000
   train:
     iterations: 1000
     densify_until_iter: 600

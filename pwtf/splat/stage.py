@@ -46,6 +46,16 @@ class SplatStageConfig:
     """Frames on each side of the held-out stretch used for neither training nor evaluation."""
     max_init_points: int = 20000
     """Cap on SfM points used to initialise the surfels (random subset)."""
+    init_above_table: int = 0
+    """Extra surfels seeded at random above the table (uniform over the SfM points' footprint, from
+    ``init_above_table_min_m`` to ``init_above_table_max_m`` over the table plane z = 0), grey and
+    as transparent as the rest. SfM triangulates the table's texture and next to nothing on the
+    objects (play_drum_s0: 35 of 10,710 points near the drum), so the objects' surfels otherwise
+    have to grow out of the table's, and end up centimetres behind their surfaces. 0: off."""
+    init_above_table_min_m: float = 0.005
+    """Lowest seed height over the table plane."""
+    init_above_table_max_m: float = 0.2
+    """Highest seed height over the table plane (taller than the tabletop objects)."""
     background: str = "auto"
     """Colour behind the surfels in training and evaluation: "auto" = the commonest colour of the
     training images' border ring (a scan's plain backdrop has no SfM points, so no surfels there),
@@ -132,6 +142,19 @@ def _points(poses_dir: Path, cap: int, seed: int):
         keep = np.random.default_rng(seed).choice(len(xyz), cap, replace=False)
         xyz, rgb = xyz[keep], rgb[keep]
     return xyz, rgb
+
+
+def seed_above_table(xyz: np.ndarray, rgb: np.ndarray, cfg: SplatStageConfig):
+    """``xyz`` (N,3), ``rgb`` (N,3 uint8) plus :attr:`SplatStageConfig.init_above_table` random
+    grey points above the table plane over the central 96 % of the points' footprint."""
+    rng = np.random.default_rng(cfg.train.seed + 1)
+    lo, hi = np.quantile(xyz[:, :2], [0.02, 0.98], axis=0)
+    n = cfg.init_above_table
+    seeds = np.c_[
+        rng.uniform(lo, hi, (n, 2)), rng.uniform(cfg.init_above_table_min_m, cfg.init_above_table_max_m, n)
+    ]
+    grey = np.full((n, 3), 128, dtype=np.asarray(rgb).dtype)
+    return np.r_[xyz, seeds], np.r_[rgb, grey]
 
 
 def background_colour(imgs: np.ndarray, spec: str = "auto", ring: float = 0.05) -> tuple[float, ...]:
@@ -296,6 +319,8 @@ def main(poses_dir, out_dir, cfg: SplatStageConfig | None = None, gt_dir=None) -
     train_idx, held_idx = split_holdout(len(cams.frames), cfg.holdout_fraction, cfg.holdout_gap)
     imgs, K, c2ws = _load_images(cams, poses_dir, train_idx, cfg.train_width)
     xyz, rgb = _points(poses_dir, cfg.max_init_points, cfg.train.seed)
+    if cfg.init_above_table > 0:
+        xyz, rgb = seed_above_table(xyz, rgb, cfg)
     work = Path(cfg.work_dir) / _work_key(poses_dir, cfg)
     bg = background_colour(imgs, cfg.background)
     train_cfg = dataclasses.replace(cfg.train, checkpoint_dir=str(work), background=bg)

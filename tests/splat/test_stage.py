@@ -118,3 +118,21 @@ def test_background_colour():
     assert background_colour(imgs, "0.5,0.25,1") == (0.5, 0.25, 1.0)
     with pytest.raises(Exception, match="background"):
         background_colour(imgs, "grey")
+
+
+def test_seeds_above_the_table_fill_the_points_footprint():
+    """splat.init_above_table: grey seeds over the central 96 % of the SfM points' footprint,
+    between the two heights over the table, after the SfM points (which stay as they were)."""
+    from pwtf.splat.stage import seed_above_table
+
+    rng = np.random.default_rng(0)
+    xyz = np.c_[rng.uniform(-0.4, 0.6, (500, 2)), rng.normal(0, 0.001, 500)]
+    rgb = rng.integers(0, 255, (500, 3)).astype(np.uint8)
+    cfg = SplatStageConfig(init_above_table=300, init_above_table_min_m=0.01, init_above_table_max_m=0.15)
+    pts, cols = seed_above_table(xyz, rgb, cfg)
+    assert pts.shape == (800, 3) and cols.shape == (800, 3) and cols.dtype == np.uint8
+    assert np.array_equal(pts[:500], xyz) and np.array_equal(cols[:500], rgb)
+    seeds = pts[500:]
+    assert seeds[:, 2].min() >= 0.01 and seeds[:, 2].max() <= 0.15
+    assert seeds[:, 0].min() > -0.4 and seeds[:, 0].max() < 0.6 and np.all(cols[500:] == 128)
+    assert np.ptp(seeds[:, 0]) > 0.8  # spread over the footprint, not clumped
