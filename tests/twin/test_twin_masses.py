@@ -36,6 +36,19 @@ def test_ground_truth_twin_mass_uses_the_material(cucumber_twin):
         estimate_mass(cucumber, Path(world_json).parent, GtTwinConfig(materials={"cucumber": "veg"}))
 
 
+def _textured_object(tmp_path, name: str, role: str, mesh, surface):
+    """A movable synthetic object with a random texture and the world ``surface`` mesh given."""
+    from pwtf.schemas import Physics
+    from pwtf.synth.objects_more import _object
+    from pwtf.synth.textures import make_texture
+    from pwtf.synth.world import AssetWriter
+
+    tex = make_texture(np.random.default_rng(0), 64)
+    return _object(
+        AssetWriter(tmp_path), name, role, "movable", mesh, tex, Physics(mass=0.1), surface=surface
+    )
+
+
 def _mallet(tmp_path, pitch: float = 0.3):
     """A textured mallet (a handle bar, a head cube over its end, box UVs: the OBJ splits at its
     seams) whose world ``mesh`` is its convex hull, as the synthetic drum stick's; pitched.
@@ -44,25 +57,12 @@ def _mallet(tmp_path, pitch: float = 0.3):
 
     import trimesh
 
-    from pwtf.schemas import Physics, Pose
+    from pwtf.schemas import Pose
     from pwtf.synth import meshes as M
-    from pwtf.synth.objects_more import _object
-    from pwtf.synth.textures import make_texture
-    from pwtf.synth.world import AssetWriter
 
     handle, head = M.Box((0.0, 0, 0), (0.1, 0.01, 0.01)), M.Box((0.1, 0, 0), (0.02, 0.02, 0.02))
     mesh = M.boxes_mesh([handle, head])
-    tex = make_texture(np.random.default_rng(0), 64)
-    o = _object(
-        AssetWriter(tmp_path),
-        "mallet",
-        "tool",
-        "movable",
-        mesh,
-        tex,
-        Physics(mass=0.1),
-        surface=trimesh.convex.convex_hull(mesh),
-    )
+    o = _textured_object(tmp_path, "mallet", "tool", mesh, surface=trimesh.convex.convex_hull(mesh))
     o.pose = Pose([0.4, 0.0, 0.05], [0.0, math.sin(pitch / 2), 0.0, math.cos(pitch / 2)])
     overlap = 0.02 * 0.02 * 0.02  # the head's inner half over the handle's end
     return tmp_path, o, 0.2 * 0.02 * 0.02 + 0.04**3 - overlap
@@ -85,26 +85,15 @@ def test_enclosed_volume_materials_take_the_convex_hull_in_both_twins(tmp_path):
     reconstruction and in the ground-truth twin alike (an open cup's walls are a fifth of it)."""
     import trimesh
 
-    from pwtf.schemas import Physics, Pose
-    from pwtf.synth.objects_more import _object, cylinder
-    from pwtf.synth.textures import make_texture
-    from pwtf.synth.world import AssetWriter
+    from pwtf.schemas import Pose
+    from pwtf.synth.objects_more import cylinder
 
     r, h, wall = 0.03, 0.09, 0.003
     walls = trimesh.creation.annulus(r_min=r - wall, r_max=r, height=h - wall, sections=40)
     walls.apply_translation([0, 0, wall + (h - wall) / 2])
     mesh = trimesh.util.concatenate([walls, cylinder(r, wall, sections=40)])
-    tex = make_texture(np.random.default_rng(0), 64)
-    cup = _object(
-        AssetWriter(tmp_path),
-        "cup",
-        "movable",
-        "movable",
-        mesh,
-        tex,
-        Physics(mass=0.1),
-        surface=cylinder(r, h, sections=40),
-    )  # as the synthetic cup: closed at its rim
+    cup = _textured_object(tmp_path, "cup", "movable", mesh, surface=cylinder(r, h, sections=40))
+    # as the synthetic cup: its world surface closed at the rim
     cup.pose = Pose([0.4, 0.0, 0.0])
     enclosed = trimesh.convex.convex_hull(mesh).volume
     gt = estimate_mass(cup, tmp_path, GtTwinConfig(materials={"cup": "hollow_container"}))
