@@ -105,7 +105,9 @@ def stage_checks(scene: str, data_root) -> list[Check]:
     if not objects:
         checks.append(Check("segmentation", "twin_metrics.objects", None, 1, True))
     for name, m in sorted(objects.items()):
-        checks.append(Check("segmentation", f"{name}.fscore_5mm", m.get("fscore_5mm"), 0.8, True))
+        # A flat object (a spill) has no closed solid: its segmented surface is what the twin has.
+        key = "fscore_5mm_segmented_surface" if m.get("flat") else "fscore_5mm"
+        checks.append(Check("segmentation", f"{name}.{key}", m.get(key), 0.8, True))
         checks.append(
             Check("segmentation", f"{name}.centroid_error_mm", m.get("centroid_error_mm"), 5.0, False)
         )

@@ -77,3 +77,21 @@ def test_missing_stage_metrics_are_misses_and_the_table_shows_the_blame(tmp_path
     # Without data_root (the old call) nothing is blamed and the table is unchanged.
     plain = write_results(trials, tmp_path / "plain")
     assert "Where reconstruction costs" not in plain["md"].read_text()
+
+
+def test_a_flat_object_is_judged_by_its_segmented_surface(tmp_path):
+    """clean_up's spill is flat: twin_metrics has no closed-solid F-score for it, which counted as
+    a missing metric and blamed segmentation for every lost clean_up trial."""
+    root = tmp_path / "data"
+    spill = {"flat": True, "fscore_5mm_segmented_surface": 0.99, "centroid_error_mm": 0.5}
+    sponge = {"fscore_5mm": 0.99, "centroid_error_mm": 0.9}
+    _stage_metrics(root, "clean_up_s0", objects={"spill": spill, "sponge": sponge})
+    _stage_metrics(
+        root,
+        "clean_up_s1",
+        objects={"spill": {**spill, "fscore_5mm_segmented_surface": 0.4}, "sponge": sponge},
+    )
+    trials = _pair("clean_up_s0", False, True, twin_ok=True) + _pair("clean_up_s1", False, True, twin_ok=True)
+    (gap,) = reconstruction_gaps(trials, root)
+    stages = {b.scene: b.stage for b in gap.trials}
+    assert stages == {"clean_up_s0": "physics", "clean_up_s1": "segmentation"}
