@@ -277,19 +277,33 @@ def footprint_axis(points: np.ndarray) -> tuple[float, float]:
     return yaw, float(np.sqrt(w[1] / max(w[0], 1e-18)))
 
 
-def object_axes(twin: Twin, twin_json) -> dict[str, float]:
-    """Twin object name -> yaw (rad, about the object's own z) that turns its frame's x onto its
-    long horizontal axis; only for a reconstructed twin.
+@dataclass(frozen=True)
+class ObjectAxis:
+    """How the oracle reads a reconstructed elongated object's frame (:func:`object_axes`): turned
+    by ``yaw`` about its own z (x along the long axis), its origin moved by ``centre`` (x, y in the
+    turned frame, metres) to the middle of the footprint's extent, the synthetic assets'
+    convention ("base frame at the bottom centre", a drum stick's at its length's middle)."""
 
-    A reconstructed object's frame is the table's at the scan (identity orientation): its
-    quaternion says nothing about which way the object lies. The tasks' progress measures read
-    an object's axes from its quaternion as the synthetic assets define them (the cucumber's and
-    the basket's long axis is their x), so the oracle turns each elongated reconstructed object's
-    frame by the long axis of its footprint (:func:`footprint_axis` on its collision mesh): the
-    twin's own geometry, never the ground truth. Without it the approach measure asked the
-    fingers to close along the reconstructed cucumber (it lies along y; its frame says x), and the
-    default main job's first pinch came at step 27 of 30. A ground-truth twin's frames are the
-    assets' own: none."""
+    yaw: float
+    centre: tuple[float, float] = (0.0, 0.0)
+
+
+def object_axes(twin: Twin, twin_json) -> dict[str, ObjectAxis]:
+    """Twin object name -> :class:`ObjectAxis` for each elongated movable object of a
+    reconstructed twin.
+
+    A reconstructed object's frame is the table's at the scan (identity orientation), its origin
+    at the solid's centre of mass: its quaternion says nothing about which way the object lies,
+    and the tasks' progress measures read an object's axes from its quaternion as the synthetic
+    assets define them (the cucumber's and the basket's long axis is their x). So the oracle turns
+    each elongated reconstructed object's frame by the long axis of its footprint
+    (:func:`footprint_axis` on its collision mesh), and moves its origin from the centre of mass
+    to the footprint's middle: the twin's own geometry, never the ground truth. Without the turn
+    the approach measure asked the fingers to close along the reconstructed cucumber (it lies
+    along y; its frame says x), and the default main job's first pinch came at step 27 of 30;
+    without the move a drum stick's head and grasp points, offsets from the middle of its length,
+    sat 8-11 mm towards its heavy head (play_drum_s0, lowest_tune_s0), a bar's width off on the
+    xylophone. A ground-truth twin's frames are the assets' own: none."""
     if twin.source != "reconstruction":
         return {}
     base = Path(twin_json).parent
@@ -305,21 +319,30 @@ def object_axes(twin: Twin, twin_json) -> dict[str, float]:
             continue
         yaw, elongation = footprint_axis(pts)
         if elongation >= AXIS_MIN_ELONGATION:
-            out[o.name] = yaw
+            u = np.array([math.cos(yaw), math.sin(yaw)])
+            v = np.array([-u[1], u[0]])
+            along, across = pts[:, :2] @ u, pts[:, :2] @ v
+            centre = ((along.max() + along.min()) / 2, (across.max() + across.min()) / 2)
+            out[o.name] = ObjectAxis(yaw, (float(centre[0]), float(centre[1])))
     return out
 
 
-def _turned(obj: ObjectState, yaw: float) -> ObjectState:
-    """``obj`` with its frame turned by ``yaw`` about its own z (position unchanged)."""
-    q = p.multiplyTransforms([0, 0, 0], obj.quaternion, [0, 0, 0], p.getQuaternionFromEuler([0, 0, yaw]))[1]
-    return dataclasses.replace(obj, quaternion=list(q))
+def _turned(obj: ObjectState, axis: ObjectAxis) -> ObjectState:
+    """``obj`` in the frame ``axis`` describes: turned about its own z, origin moved in it."""
+    q = p.multiplyTransforms(
+        [0, 0, 0], obj.quaternion, [0, 0, 0], p.getQuaternionFromEuler([0, 0, axis.yaw])
+    )[1]
+    R = np.array(p.getMatrixFromQuaternion(q)).reshape(3, 3)
+    pos = np.asarray(obj.position, float) + R @ np.array([axis.centre[0], axis.centre[1], 0.0])
+    return dataclasses.replace(obj, position=[float(x) for x in pos], quaternion=list(q))
 
 
 def rename_state(
-    state: SceneState, names: Mapping[str, str], axes: Mapping[str, float] | None = None
+    state: SceneState, names: Mapping[str, str], axes: Mapping[str, ObjectAxis] | None = None
 ) -> SceneState:
     """``state`` with twin names replaced by ground-truth names (joints 'obj/joint' too);
-    ``axes`` (twin name -> yaw, :func:`object_axes`) turns those objects' frames first."""
+    ``axes`` (twin name -> :class:`ObjectAxis`, :func:`object_axes`) turns and recentres those
+    objects' frames first."""
 
     def n(x: str) -> str:
         return names.get(x, x)
@@ -341,7 +364,7 @@ def rename_state(
 
 
 def twin_goal(
-    task, goal: dict, twin_json, names: Mapping[str, str], axes: Mapping[str, float] | None = None
+    task, goal: dict, twin_json, names: Mapping[str, str], axes: Mapping[str, ObjectAxis] | None = None
 ) -> dict:
     """The task's goal bound to the twin (:meth:`pwtf.tasks.base.Task.bind`) from the twin's own
     settled state before any action, in the goal's names: what the oracle and the twin's success
@@ -374,7 +397,7 @@ rollouts last)."""
 
 
 def oracle_score_fn(
-    task, goal: dict, names: Mapping[str, str] | None = None, axes: Mapping[str, float] | None = None
+    task, goal: dict, names: Mapping[str, str] | None = None, axes: Mapping[str, ObjectAxis] | None = None
 ) -> Callable[[Any], float]:
     """outcome (dict or :class:`RolloutResult`) -> the task's progress on the simulated state,
     less :data:`ORACLE_TRUNCATION_PENALTY` when the rollout was truncated. ``axes``: see
@@ -394,7 +417,7 @@ def oracle_score_fn(
 
 
 def oracle_stage_fn(
-    task, goal: dict, names: Mapping[str, str] | None = None, axes: Mapping[str, float] | None = None
+    task, goal: dict, names: Mapping[str, str] | None = None, axes: Mapping[str, ObjectAxis] | None = None
 ) -> Callable[[Any], int]:
     """outcome (dict or :class:`RolloutResult`) -> index of the task's current subtask
     (:meth:`pwtf.tasks.base.Task.current_subtask`), for the oracle's ``current_subtask``."""
@@ -581,7 +604,7 @@ def run_episode(
     render_fn: RenderFn = tiny_render,
     method: str = "pwtf",
     progress: bool = False,
-    axes: Mapping[str, float] | None = None,
+    axes: Mapping[str, ObjectAxis] | None = None,
     provenance: Mapping[str, Any] | None = None,
 ) -> Episode:
     """Plan and execute in the twin until the task's success criterion holds or the budget ends.

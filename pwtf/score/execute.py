@@ -35,7 +35,7 @@ import copy
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import pybullet as p
@@ -45,6 +45,9 @@ from pwtf.io import StageError, read_json
 from pwtf.schemas import Episode, Twin, World
 from pwtf.score.fidelity import mean_or_none, object_ious, psnr, render_rgb_seg
 from pwtf.sim.pool import episode_state_file, restore_state_file, state_file_exists
+
+if TYPE_CHECKING:
+    from pwtf.plan.mpc import ObjectAxis
 
 STAGE = "score"
 N_ARM = 7
@@ -307,8 +310,8 @@ class Inputs:
     dt: float
     names: dict[str, str]
     """Twin object name -> ground-truth name."""
-    axes: dict[str, float] = field(default_factory=dict)
-    """Reconstructed twin object -> long-axis yaw (:func:`pwtf.plan.mpc.object_axes`), so the twin's
+    axes: dict[str, ObjectAxis] = field(default_factory=dict)
+    """Reconstructed twin object -> its long-axis frame (:func:`pwtf.plan.mpc.object_axes`), so the twin's
     progress and success are judged as the planner judged them."""
     scene_check: str = ""
     """How world.json was identified as the episode's scene (:func:`identify_scene`)."""

@@ -24,6 +24,7 @@ from pwtf.plan.mpc import (
 from pwtf.schemas import Twin, World
 from pwtf.tasks import get_task
 from pwtf.tasks.state import capture
+from pwtf.twin.fixtures import cached_gt_twin
 from pwtf.twin.load import load
 
 
@@ -90,7 +91,7 @@ def test_oracle_reads_the_reconstructed_cucumbers_axis_and_a_grasp_across_it_suc
     truth = {o.name: o.pose.quaternion for o in gt.objects}
     assert _mod_pi(p.getEulerFromQuaternion(truth["cucumber"])[2]) > 0.5  # the identity frame is wrong
     assert set(axes) == {"cucumber"}
-    assert _mod_pi(axes["cucumber"] - p.getEulerFromQuaternion(truth["cucumber"])[2]) < 0.02
+    assert _mod_pi(axes["cucumber"].yaw - p.getEulerFromQuaternion(truth["cucumber"])[2]) < 0.02
     names = role_name_map(world, rec)
     score = oracle_score_fn(task, world.goal, names, axes)
     tw = load(rec_json)
@@ -120,3 +121,86 @@ def _gt_start(gt_json):
         return capture(tw.lw)
     finally:
         tw.close()
+
+
+def _stick_as_reconstructed(twin_json, out_dir):
+    """A copy of a ground-truth twin whose drum stick looks reconstructed: its frame at the
+    solid's centre of mass (towards the heavy head) with the identity orientation, its mesh in
+    the table's axes about that point."""
+    import trimesh
+
+    shutil.copytree(twin_json.parent, out_dir)
+    data = json.loads((out_dir / "twin.json").read_text())
+    data["source"] = "reconstruction"
+    (o,) = [o for o in data["objects"] if o["name"] == "drum_stick"]
+    R = np.array(p.getMatrixFromQuaternion(o["pose"]["quaternion"])).reshape(3, 3)
+    obj = (out_dir / o["urdf"]).parent / "visual.obj"
+    com = trimesh.load(obj, force="mesh", process=False).center_mass
+    assert abs(com[0]) > 0.008  # the head pulls it well off the length's middle
+    lines = []
+    for line in obj.read_text().splitlines():
+        if line.startswith(("v ", "vn ")):
+            key, *xyz = line.split()
+            v = np.array([float(x) for x in xyz[:3]])
+            v = R @ (v - com) if key == "v" else R @ v
+            line = f"{key} {v[0]:.6f} {v[1]:.6f} {v[2]:.6f}"
+        lines.append(line)
+    obj.write_text("\n".join(lines) + "\n")
+    # the asset's principal inertia, turned with the mesh (else the stick rolls off as it settles)
+    urdf = out_dir / o["urdf"]
+    rpy = " ".join(f"{a:.9f}" for a in p.getEulerFromQuaternion(o["pose"]["quaternion"]))
+    text = urdf.read_text()
+    assert text.count('<inertial><origin xyz="0 0 0" rpy="0 0 0"/>') == 1
+    urdf.write_text(
+        text.replace(
+            '<inertial><origin xyz="0 0 0" rpy="0 0 0"/>', f'<inertial><origin xyz="0 0 0" rpy="{rpy}"/>'
+        )
+    )
+    o["pose"]["position"] = (np.asarray(o["pose"]["position"]) + R @ com).tolist()
+    o["pose"]["quaternion"] = [0.0, 0.0, 0.0, 1.0]
+    (out_dir / "twin.json").write_text(json.dumps(data))
+    return out_dir / "twin.json"
+
+
+def test_oracle_reads_a_reconstructed_sticks_head_from_its_footprint_not_its_centre_of_mass(tmp_path):
+    """lowest_tune: the goal's head and grasp offsets run from the middle of the stick's length; a
+    reconstructed stick's frame sits at its centre of mass, 13 mm towards the head (more than the
+    9 mm the criterion allows off the bar). Read in the recentred frame, the head and the grasp
+    point are where the asset's are."""
+    from pwtf.plan.mpc import ObjectAxis
+    from pwtf.tasks.more_common import head_point, stick_grasp
+
+    world_json, gt_json = cached_gt_twin("lowest_tune", 0, _Factory(tmp_path))
+    world = schemas.load(world_json, World)
+    rec_json = _stick_as_reconstructed(gt_json, tmp_path / "rec")
+    rec = schemas.load(rec_json, Twin)
+    axes = object_axes(rec, rec_json)
+    assert set(axes) == {"drum_stick"}
+    names = role_name_map(world, rec)
+    gt_start = _gt_start(gt_json)
+    tw = load(rec_json)
+    try:
+        start = capture(tw.lw)
+    finally:
+        tw.close()
+    err = {}
+    for label, ax in (("centred", axes), ("com", {k: ObjectAxis(a.yaw) for k, a in axes.items()})):
+        view = rename_state(start, names, ax)
+        err[label] = [
+            float(np.linalg.norm(head_point(view, world.goal) - head_point(gt_start, world.goal))),
+            float(np.linalg.norm(stick_grasp(view, world.goal)[0] - stick_grasp(gt_start, world.goal)[0])),
+        ]
+    assert max(err["centred"]) < 0.003, err
+    assert min(err["com"]) > 0.5 * world.goal["head_radius"], err
+
+
+class _Factory:
+    """A tmp_path_factory stand-in for one test's own folder."""
+
+    def __init__(self, root):
+        self.root = root
+
+    def mktemp(self, name):
+        d = self.root / name
+        d.mkdir()
+        return d
