@@ -63,6 +63,13 @@ class LowestTune(Task):
         goal["start_distance_xy"] = float(np.hypot(*(head[:2] - np.asarray(bar.pose.position[:2]))))
         return Layout([xylo.obj] + bars + [stick.obj] + [d.obj for d in extra], [], goal)
 
+    def bind(self, goal: dict, start: SceneState) -> dict:
+        """The stick's head and grasp offsets at the heights it shows at the start
+        (:func:`pwtf.tasks.more_common.bind_stick`)."""
+        from pwtf.tasks.more_common import bind_stick
+
+        return bind_stick(goal, start)
+
     @staticmethod
     def measure(state: SceneState, goal: dict) -> tuple[float, float]:
         """(head centre's distance outside the target bar's top rectangle, head bottom above it)."""

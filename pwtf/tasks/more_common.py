@@ -81,6 +81,33 @@ def reach(state: SceneState, target, scale: float = 0.4) -> float:
     return float(np.clip(1.0 - d / scale, 0.0, 1.0))
 
 
+REST_GAP = 0.001
+"""How far above the table a resting convex mesh's surface settles (pybullet's 1 mm collision
+margin on a convex hull), metres."""
+
+
+def bind_stick(goal: dict, start: SceneState) -> dict:
+    """``goal`` with the drum stick's ``head_offset`` and ``grasp_offset`` set to the heights the
+    stick shows at the start (for :meth:`pwtf.tasks.base.Task.bind`). Each task's build rests the
+    stick on the table by its head and its handle's end (:func:`pwtf.synth.objects_more.rest_stick`),
+    so its axis rises from the handle's half height at the end to a head radius at the head's
+    centre. The asset's frame runs along that tilted axis; a reconstructed stick's frame is level,
+    at its centre of mass, so the asset's offsets put the head 5.7 mm and the grasp point 1.4 mm
+    too low there (play_drum_s0's default twin); in the asset itself the correction is a fraction
+    of a millimetre."""
+    s = start.objects[goal["stick"]]
+    R = rot(s.quaternion)
+    a, r_b, half = goal["handle_half_height"], goal["head_radius"], goal["length"] / 2
+    x_head = goal["head_offset"][0]
+    out = dict(goal)
+    for key in ("head_offset", "grasp_offset"):
+        x = goal[key][0]
+        height = REST_GAP + a + (r_b - a) * (x + half) / (x_head + half)
+        dz = height - float(point(s.position, s.quaternion, goal[key])[2])
+        out[key] = [float(v) for v in np.asarray(goal[key], float) + R.T @ [0.0, 0.0, dz]]
+    return out
+
+
 def head_point(state: SceneState, goal: dict) -> np.ndarray:
     """Centre of the drum stick's head, table frame."""
     s = state.objects[goal["stick"]]

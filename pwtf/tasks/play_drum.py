@@ -42,12 +42,31 @@ class PlayDrum(Task):
         goal["start_distance_xy"] = float(np.hypot(head[0] - x, head[1] - y))
         return Layout([drum.obj, stick.obj] + [d.obj for d in extra], [], goal)
 
+    def bind(self, goal: dict, start: SceneState) -> dict:
+        """The drum's frame height at the start: the membrane's height is given from the drum's
+        bottom (see :func:`pwtf.tasks.more_common.bind_frame_heights`). A reconstructed drum's
+        frame sits at its solid's centre of mass, about half its height up: read from there the
+        membrane stood 4-5 cm above the real one, so the head on the shell, below the membrane,
+        counted as on it in the twin (play_drum_s0). The stick's offsets: :func:`bind_stick`."""
+        from pwtf.tasks.more_common import bind_frame_heights, bind_stick
+
+        return bind_stick(bind_frame_heights(goal, start, [goal["target"]]), start)
+
+    @staticmethod
+    def membrane_centre(state: SceneState, goal: dict) -> np.ndarray:
+        """Centre of the drum's membrane (its top), table frame."""
+        from pwtf.tasks.more_common import frame_height
+
+        drum = state.objects[goal["target"]]
+        return point(
+            drum.position, drum.quaternion, [0, 0, goal["membrane_z"] - frame_height(goal, goal["target"])]
+        )
+
     @staticmethod
     def measure(state: SceneState, goal: dict) -> tuple[float, float]:
         """(head centre's horizontal distance from the drum axis, head bottom above the membrane)."""
         head = head_point(state, goal)
-        drum = state.objects[goal["target"]]
-        top = point(drum.position, drum.quaternion, [0, 0, goal["membrane_z"]])
+        top = PlayDrum.membrane_centre(state, goal)
         return float(np.hypot(*(head[:2] - top[:2]))), float(head[2] - goal["head_radius"] - top[2])
 
     def success(self, state: SceneState, goal: dict) -> bool:
@@ -71,8 +90,7 @@ class PlayDrum(Task):
         grasp, axis = stick_grasp(state, goal)
         if not holding(state, goal["stick"], grasp):
             return staged(False, approach(state, grasp, axis), 0.0)
-        drum = state.objects[goal["target"]]
-        top = point(drum.position, drum.quaternion, [0, 0, goal["membrane_z"]])
+        top = self.membrane_centre(state, goal)
         target = top + [0.0, 0.0, goal["head_radius"] - 0.004]
         cost = funnel_cost(head_point(state, goal), target, 0.08, 0.5 * goal["membrane_radius"])
         # The hand stays above the drum's top (the handle is outside the shell when the head is
@@ -81,11 +99,13 @@ class PlayDrum(Task):
         return staged(True, 0.0, 1.0 - cost / (goal["start_distance_xy"] + 0.3))
 
     def scripted_solution(self, world: World, state: SceneState | None = None) -> list:
+        from pwtf.tasks.more_common import frame_height
+
         goal = world.goal
         pz = poses(world, state)
         (dx, dy, dz), _ = pz[goal["target"]]
         bx, by, _ = world.robot.base_pose.position
-        top = dz + goal["membrane_z"]
+        top = dz + goal["membrane_z"] - frame_height(goal, goal["target"])
         target = (dx, dy, top + goal["head_radius"] - 0.004)
         # Head pointing away from the robot: the hand stays between the robot and the drum.
         return strike(world, state, target, math.atan2(dy - by, dx - bx), top + 0.06)

@@ -70,3 +70,56 @@ def test_scripted_franka_five_seeds(worlds, client):
     wins = run_scripted(TASK, worlds, SEEDS, client)
     print("play_drum scripted", wins)
     assert sum(wins) >= 4, wins
+
+
+def _reframe(state, name, offset, pitch=0.0):
+    """``state`` with ``name``'s frame moved by ``offset`` (its own axes) and pitched about its y:
+    how a reconstructed twin's frame sits against the asset's (at the solid's centre of mass, the
+    table's axes), read the same way at every instant."""
+    import pybullet as pb
+
+    from pwtf.tasks.more_common import rot
+    from pwtf.tasks.state import ObjectState
+
+    o = state.objects[name]
+    pos = np.asarray(o.position) + rot(o.quaternion) @ np.asarray(offset, float)
+    quat = pb.multiplyTransforms(
+        [0, 0, 0], o.quaternion, [0, 0, 0], pb.getQuaternionFromEuler([0, pitch, 0])
+    )[1]
+    objs = {**state.objects, name: ObjectState(pos.tolist(), list(quat))}
+    return type(state)(objects=objs, joints=state.joints, contacts=list(state.contacts), robot=state.robot)
+
+
+def test_bound_goal_reads_membrane_and_head_in_a_twins_own_frames(worlds, client):
+    """play_drum_s0's default twin has the drum's frame 5.0 cm above its bottom and the stick's
+    frame level, 2.7 mm below the asset's tilted axis. Against the assets' offsets the membrane
+    read 5 cm up there, so a held stick touching the drum anywhere, its head 1.5 cm over the
+    membrane, counted as a hit; bound to the twin's start (Task.bind) each reads as in the world."""
+    import pybullet as pb
+
+    from pwtf.tasks.state import Contact
+
+    t = get_task(TASK)
+    lw = load(worlds, 3, client)
+    g = lw.world.goal
+    start = capture(lw)
+    pitch = -pb.getEulerFromQuaternion(start.objects["drum_stick"].quaternion)[1]  # level it
+
+    def twin(state):
+        return _reframe(_reframe(state, "drum", [0, 0, 0.05]), "drum_stick", [0, 0, -0.0027], pitch)
+
+    drum = np.asarray(start.objects["drum"].position)
+    top, r = drum[2] + g["membrane_z"], g["head_radius"]
+    put_head(lw, "drum_stick", drum[:2].tolist() + [top + r + 0.015], 0.3)
+    above = with_hold(capture(lw), "drum_stick")
+    above.contacts.append(Contact("drum", "drum_stick", 1.0, 0.0))  # its handle on the rim, say
+    put_head(lw, "drum_stick", drum[:2].tolist() + [top + r - 0.001], 0.3)
+    on_membrane = with_hold(capture(lw), "drum_stick")
+    assert on_membrane.touching("drum_stick", "drum")
+    assert not t.success(above, g) and t.success(on_membrane, g)
+    assert t.success(twin(above), g)  # the assets' offsets, in twin frames
+    bound, world_bound = t.bind(g, twin(start)), t.bind(g, start)
+    assert not t.success(twin(above), bound) and t.success(twin(on_membrane), bound)
+    for st in (above, on_membrane):
+        assert np.allclose(t.measure(twin(st), bound), t.measure(st, world_bound), atol=1e-3)
+        assert np.allclose(t.measure(st, world_bound), t.measure(st, g), atol=5e-4)
