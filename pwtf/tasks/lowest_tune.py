@@ -65,10 +65,27 @@ class LowestTune(Task):
 
     def bind(self, goal: dict, start: SceneState) -> dict:
         """The stick's head and grasp offsets at the heights it shows at the start
-        (:func:`pwtf.tasks.more_common.bind_stick`)."""
+        (:func:`pwtf.tasks.more_common.bind_stick`), and how the target bar lies in its own frame:
+        ``target_turn``, the angle from the frame's x to the direction the bars are laid along
+        (to the nearest neighbour's centre, mod pi). An asset bar's frame has its width along x
+        (0); a reconstructed bar's frame has the table's axes, so its rectangle read in them was
+        turned by the xylophone's yaw (lowest_tune_s0's default twin: the head's distance outside
+        the bar read 3.4 cm off at the start)."""
         from pwtf.tasks.more_common import bind_stick
 
-        return bind_stick(goal, start)
+        bar = start.objects[goal["target"]]
+        centre = np.asarray(bar.position, float)
+        others = [
+            np.asarray(start.objects[b["name"]].position, float)
+            for b in goal["bars"]
+            if b["name"] != goal["target"]
+        ]
+        turn = 0.0
+        if others:
+            nearest = min(others, key=lambda c: float(np.linalg.norm((c - centre)[:2])))
+            local = rot(bar.quaternion).T @ (nearest - centre)
+            turn = math.remainder(math.atan2(local[1], local[0]), math.pi)
+        return {**bind_stick(goal, start), "target_turn": float(turn)}
 
     @staticmethod
     def measure(state: SceneState, goal: dict) -> tuple[float, float]:
@@ -77,6 +94,8 @@ class LowestTune(Task):
         bar = state.objects[goal["target"]]
         hx, hy, hz = goal["target_half_extents"]
         local = rot(bar.quaternion).T @ (head - np.asarray(bar.position))
+        c, s = math.cos(goal.get("target_turn", 0.0)), math.sin(goal.get("target_turn", 0.0))
+        local[:2] = [c * local[0] + s * local[1], -s * local[0] + c * local[1]]  # into the bar's axes
         out = math.hypot(max(abs(local[0]) - hx, 0.0), max(abs(local[1]) - hy, 0.0))
         return float(out), float(local[2] - goal["head_radius"] - hz)
 

@@ -102,3 +102,17 @@ def put_head(lw, stick, head, yaw):
 def with_hold(state, stick):
     state.contacts.append(Contact(*sorted((stick, "robot")), 10.0, 0.0))
     return state
+
+
+def reframe(state, name, offset, rpy=(0.0, 0.0, 0.0)):
+    """``state`` with ``name``'s frame moved by ``offset`` (its own axes) and turned by ``rpy``
+    (its own axes): how a reconstructed twin's frame sits against the asset's (at the solid's
+    centre of mass, in the table's axes), read the same way at every instant."""
+    from pwtf.tasks.more_common import rot
+    from pwtf.tasks.state import ObjectState
+
+    o = state.objects[name]
+    pos = np.asarray(o.position) + rot(o.quaternion) @ np.asarray(offset, float)
+    quat = p.multiplyTransforms([0, 0, 0], o.quaternion, [0, 0, 0], p.getQuaternionFromEuler(list(rpy)))[1]
+    objs = {**state.objects, name: ObjectState(pos.tolist(), list(quat))}
+    return type(state)(objects=objs, joints=state.joints, contacts=list(state.contacts), robot=state.robot)

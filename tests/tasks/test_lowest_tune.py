@@ -14,6 +14,7 @@ from more_helpers import (
     load,
     make_worlds,
     put_head,
+    reframe,
     run_scripted,
     with_hold,
 )
@@ -82,3 +83,44 @@ def test_scripted_franka_five_seeds(worlds, client):
     wins = run_scripted(TASK, worlds, SEEDS, client)
     print("lowest_tune scripted", wins)
     assert sum(wins) >= 4, wins
+
+
+def test_bound_goal_reads_the_bar_in_a_twins_own_frames(worlds, client):
+    """A reconstructed bar's frame has the table's axes, not the bar's: read in them the bar's
+    rectangle was turned by the xylophone's yaw (lowest_tune_s0's default twin: the head's
+    distance outside it 3.4 cm off at the start). Bound to the twin's start (Task.bind, the bars'
+    spacing tells how the bar lies in its frame) it reads as in the world."""
+    from pwtf.tasks.more_common import point, yaw_of
+
+    t = get_task(TASK)
+    seed = max(SEEDS, key=lambda k: abs(math.sin(2 * _xylophone_yaw(worlds, k))))
+    lw = load(worlds, seed, client)
+    g = lw.world.goal
+    start = capture(lw)
+    yaw = yaw_of(start.objects[g["target"]].quaternion)
+    assert abs(math.sin(2 * yaw)) > 0.3  # a turn that matters
+    bars = [b["name"] for b in g["bars"]]
+
+    def twin(state):
+        for b in bars:
+            state = reframe(state, b, [0, 0, 0], [0, 0, -yaw_of(state.objects[b].quaternion)])
+        return state
+
+    bar = start.objects[g["target"]]
+    hx, hy, hz = g["target_half_extents"]
+    for along in (0.0, 0.7):  # the bar's middle, and out towards its end
+        head = point(bar.position, bar.quaternion, [0.0, along * hy, hz + g["head_radius"] - 0.001])
+        put_head(lw, "drum_stick", head.tolist(), yaw + math.pi / 2)
+        st = with_hold(capture(lw), "drum_stick")
+        bound, world_bound = t.bind(g, twin(start)), t.bind(g, start)
+        assert np.allclose(t.measure(twin(st), bound), t.measure(st, world_bound), atol=1e-6)
+        assert np.allclose(t.measure(st, world_bound), t.measure(st, g), atol=5e-4)
+        if along:
+            assert t.measure(st, g)[0] < 1e-6 < 0.01 < t.measure(twin(st), g)[0]  # unbound: off the bar
+
+
+def _xylophone_yaw(worlds, seed):
+    from pwtf.tasks.more_common import yaw_of
+
+    world = schemas.load(worlds[seed][0] / "world.json", schemas.World)
+    return yaw_of(next(o for o in world.objects if o.name == world.goal["target"]).pose.quaternion)

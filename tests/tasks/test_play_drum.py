@@ -11,6 +11,7 @@ from more_helpers import (
     load,
     make_worlds,
     put_head,
+    reframe,
     run_scripted,
     with_hold,
 )
@@ -72,24 +73,6 @@ def test_scripted_franka_five_seeds(worlds, client):
     assert sum(wins) >= 4, wins
 
 
-def _reframe(state, name, offset, pitch=0.0):
-    """``state`` with ``name``'s frame moved by ``offset`` (its own axes) and pitched about its y:
-    how a reconstructed twin's frame sits against the asset's (at the solid's centre of mass, the
-    table's axes), read the same way at every instant."""
-    import pybullet as pb
-
-    from pwtf.tasks.more_common import rot
-    from pwtf.tasks.state import ObjectState
-
-    o = state.objects[name]
-    pos = np.asarray(o.position) + rot(o.quaternion) @ np.asarray(offset, float)
-    quat = pb.multiplyTransforms(
-        [0, 0, 0], o.quaternion, [0, 0, 0], pb.getQuaternionFromEuler([0, pitch, 0])
-    )[1]
-    objs = {**state.objects, name: ObjectState(pos.tolist(), list(quat))}
-    return type(state)(objects=objs, joints=state.joints, contacts=list(state.contacts), robot=state.robot)
-
-
 def test_bound_goal_reads_membrane_and_head_in_a_twins_own_frames(worlds, client):
     """play_drum_s0's default twin has the drum's frame 5.0 cm above its bottom and the stick's
     frame level, 2.7 mm below the asset's tilted axis. Against the assets' offsets the membrane
@@ -106,7 +89,7 @@ def test_bound_goal_reads_membrane_and_head_in_a_twins_own_frames(worlds, client
     pitch = -pb.getEulerFromQuaternion(start.objects["drum_stick"].quaternion)[1]  # level it
 
     def twin(state):
-        return _reframe(_reframe(state, "drum", [0, 0, 0.05]), "drum_stick", [0, 0, -0.0027], pitch)
+        return reframe(reframe(state, "drum", [0, 0, 0.05]), "drum_stick", [0, 0, -0.0027], [0, pitch, 0])
 
     drum = np.asarray(start.objects["drum"].position)
     top, r = drum[2] + g["membrane_z"], g["head_radius"]
