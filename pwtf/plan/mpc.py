@@ -288,6 +288,16 @@ class ObjectAxis:
     centre: tuple[float, float] = (0.0, 0.0)
 
 
+CENTRE_MIN_ELONGATION = 2.5
+""":func:`object_axes` moves the origin to the footprint's middle only for a footprint at least
+this elongated: a rod's centre of mass leans to its heavy end (a drum stick's head), a compact
+object's footprint to its light appendages (a charger's cable, a basket's handle). Frame error
+against the asset's, horizontal, on the default _s0 twins (centre of mass -> footprint's middle):
+drum stick (elongation 6.1-6.5) 8.3 -> 4.0 and 10.9 -> 5.5 mm, shoes (3.0-3.4) 5.3 -> 0.9,
+2.6 -> 1.4, 2.5 -> 3.0, 7.9 -> 5.9 mm, cucumber (3.6) 0.6 -> 1.5 mm; kept at the centre of mass:
+sponge (1.6) 0.6 (3.3 centred), basket (1.2) 2.4 (3.8), charger (1.3) 5.1 (17.3) mm."""
+
+
 def object_axes(twin: Twin, twin_json) -> dict[str, ObjectAxis]:
     """Twin object name -> :class:`ObjectAxis` for each elongated movable object of a
     reconstructed twin.
@@ -297,8 +307,9 @@ def object_axes(twin: Twin, twin_json) -> dict[str, ObjectAxis]:
     and the tasks' progress measures read an object's axes from its quaternion as the synthetic
     assets define them (the cucumber's and the basket's long axis is their x). So the oracle turns
     each elongated reconstructed object's frame by the long axis of its footprint
-    (:func:`footprint_axis` on its collision mesh), and moves its origin from the centre of mass
-    to the footprint's middle: the twin's own geometry, never the ground truth. Without the turn
+    (:func:`footprint_axis` on its collision mesh), and moves a rod's origin from the centre of
+    mass to the footprint's middle (:data:`CENTRE_MIN_ELONGATION`): the twin's own geometry,
+    never the ground truth. Without the turn
     the approach measure asked the fingers to close along the reconstructed cucumber (it lies
     along y; its frame says x), and the default main job's first pinch came at step 27 of 30;
     without the move a drum stick's head and grasp points, offsets from the middle of its length,
@@ -323,6 +334,8 @@ def object_axes(twin: Twin, twin_json) -> dict[str, ObjectAxis]:
             v = np.array([-u[1], u[0]])
             along, across = pts[:, :2] @ u, pts[:, :2] @ v
             centre = ((along.max() + along.min()) / 2, (across.max() + across.min()) / 2)
+            if elongation < CENTRE_MIN_ELONGATION:
+                centre = (0.0, 0.0)
             out[o.name] = ObjectAxis(yaw, (float(centre[0]), float(centre[1])))
     return out
 

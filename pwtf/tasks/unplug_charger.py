@@ -19,6 +19,8 @@ from the socket (set down elsewhere).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from pwtf.schemas import Pose, World
@@ -61,7 +63,12 @@ class UnplugCharger(Task):
         2-3 cm "out" before anything moved (every full-method plan "succeeded" in 1 step there)."""
         plug, strip = start.objects[goal["object"]], start.objects[goal["socket_of"]]
         start_local = rot(strip.quaternion).T @ (np.asarray(plug.position) - np.asarray(strip.position))
-        return {**goal, "start_local": [float(v) for v in start_local]}
+        # The grasp height is given over the asset's frame, the seat (goal["seat"][2] over the
+        # table, the strip standing on it); taken over this world's frame instead. The twin's
+        # charger frame sat 23 mm above the seat (unplug_charger_s0's default twin), so its grasp
+        # point hung in the air over the charger's top.
+        grip = goal["seat"][2] + goal["grip_height"] - float(plug.position[2])
+        return {**goal, "start_local": [float(v) for v in start_local], "grip_height": float(grip)}
 
     @staticmethod
     def measure(state: SceneState, goal: dict) -> tuple[float, float]:
@@ -97,7 +104,10 @@ class UnplugCharger(Task):
         plug = state.objects[goal["object"]]
         grasp = np.asarray(plug.position, float) + [0.0, 0.0, goal["grip_height"]]
         if not holding(state, goal["object"], grasp):
-            return max(staged(False, approach(state, grasp, yaw_of(plug.quaternion)), 0.0), 0.25 * out)
+            # Either pair of the brick's sides (38 x 30 mm, both well inside the hand's 8 cm): a
+            # reconstructed charger's long axis runs along its cable, 90 degrees from the asset's.
+            score = approach(state, grasp, yaw_of(plug.quaternion), period=math.pi / 2)
+            return max(staged(False, score, 0.0), 0.25 * out)
         return staged(True, 0.0, out)
 
     def scripted_solution(self, world: World, state: SceneState | None = None) -> list:
