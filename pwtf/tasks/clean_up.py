@@ -50,15 +50,28 @@ class CleanUp(Task):
         region = Region("spill", [c[0], c[1], 0.0002], [r, r, 0.0002])
         return Layout([spill.obj, sponge.obj] + [d.obj for d in extra], [region], goal)
 
+    def bind(self, goal: dict, start: SceneState) -> dict:
+        """The sponge's frame height at the start: its box is given from its bottom (see
+        :func:`pwtf.tasks.more_common.bind_frame_heights`). A reconstructed sponge's frame sits at
+        its centre of mass, 15 mm up on clean_up_s0's default twin: read from there its bottom
+        corners stood 15 mm above the table, so only a sponge pressed 11 mm into it counted as down
+        on the spill in the twin, and the grasp point sat on its top."""
+        from pwtf.tasks.more_common import bind_frame_heights
+
+        return bind_frame_heights(goal, start, [goal["object"]])
+
     @staticmethod
     def _measure(state: SceneState, goal: dict) -> tuple[float, float]:
         """(gap between the sponge's footprint and the spill centre minus its radius, lowest z)."""
+        from pwtf.tasks.more_common import frame_height
+
         s = state.objects[goal["object"]]
         hx, hy, hz = goal["sponge_half_extents"]
         R = rot(s.quaternion)
         pos = np.asarray(s.position)
+        mid = hz - frame_height(goal, goal["object"])  # the box's centre over the frame
         corners = [
-            pos + R @ [sx * hx, sy * hy, hz + sz * hz] for sx, sy, sz in itertools.product((-1, 1), repeat=3)
+            pos + R @ [sx * hx, sy * hy, mid + sz * hz] for sx, sy, sz in itertools.product((-1, 1), repeat=3)
         ]
         low = min(c[2] for c in corners)
         local = R.T @ (np.r_[goal["spill_center"], 0.0] - pos)
@@ -74,20 +87,21 @@ class CleanUp(Task):
         the whole table, fingers across its width), holds it, carries it above the table to over
         the spill and sets it down there; 1.0 only on success (the criterion does not ask for a
         release). See :func:`pwtf.tasks.more_common.staged`."""
-        from pwtf.tasks.more_common import approach, funnel_cost, holding, staged
+        from pwtf.tasks.more_common import approach, frame_height, funnel_cost, holding, staged
 
         if self.success(state, goal):
             return 1.0
         sp = state.objects[goal["object"]]
         s = np.asarray(sp.position, float)
-        hz = goal["sponge_half_extents"][2]
+        hz = goal["sponge_half_extents"][2] - frame_height(goal, goal["object"])
         grasp = np.array([s[0], s[1], max(s[2] + hz, 0.016)])
         c = np.asarray(goal["spill_center"], float)
         d0 = max(goal["start_distance_xy"], 1e-6)
         if not holding(state, goal["object"], grasp):
             pushed = float(np.clip(1.0 - np.hypot(*(s[:2] - c)) / d0, 0.0, 1.0))
             return staged(False, 0.8 * approach(state, grasp, yaw_of(sp.quaternion)) + 0.2 * pushed, 0.0)
-        cost = funnel_cost(s, [c[0], c[1], 0.0], 0.05, 0.5 * goal["spill_radius"])
+        rest = frame_height(goal, goal["object"])  # the frame's height with the sponge down
+        cost = funnel_cost(s, [c[0], c[1], rest], 0.05, 0.5 * goal["spill_radius"])
         return staged(True, 0.0, 1.0 - cost / (d0 + 0.2))
 
     def scripted_solution(self, world: World, state: SceneState | None = None) -> list:

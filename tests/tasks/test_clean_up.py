@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pybullet as p
 import pytest
-from more_helpers import SEEDS, check_false_at_start, check_settled, load, make_worlds, run_scripted
+from more_helpers import SEEDS, check_false_at_start, check_settled, load, make_worlds, reframe, run_scripted
 
 from pwtf.synth import world as W
 from pwtf.tasks import get_task
@@ -71,3 +71,40 @@ def test_scripted_franka_five_seeds(worlds, client):
     wins = run_scripted(TASK, worlds, SEEDS, client)
     print("clean_up scripted", wins)
     assert sum(wins) >= 4, wins
+
+
+def test_bound_goal_reads_the_sponge_in_a_twins_own_frame(worlds, client):
+    """clean_up_s0's default twin has the sponge's frame 15 mm above its bottom (its centre of
+    mass). Against the asset's box, given from the bottom, the sponge down on the spill read 15 mm
+    up there, not down; bound to the twin's start (Task.bind) it reads as in the world, and one
+    tipped 25 degrees with its lowest edge a centimetre over the table is not down in either."""
+    import math
+
+    t = get_task(TASK)
+    lw = load(worlds, 1, client)
+    g = lw.world.goal
+    start = capture(lw)
+    hz = g["sponge_half_extents"][2]
+
+    def twin(state):
+        return reframe(state, "sponge", [0.0, 0.0, hz])
+
+    c = np.asarray(g["spill_center"])
+    _put(lw, c + [0.01, 0.0], 0.001, yaw=0.4)
+    lw.step(60)
+    down = capture(lw)
+    p.resetBasePositionAndOrientation(
+        lw.bodies["sponge"],
+        [c[0], c[1], 0.01 + hz],
+        p.getQuaternionFromEuler([math.radians(25), 0, 0]),
+        physicsClientId=lw.client,
+    )
+    tipped = capture(lw)  # lifted: its lowest edge a centimetre over the table
+    assert t.success(down, g) and not t.success(tipped, g)
+    assert not t.success(twin(down), g)  # the asset's box, in the twin's frame
+    bound, world_bound = t.bind(g, twin(start)), t.bind(g, start)
+    assert t.success(twin(down), bound) and not t.success(twin(tipped), bound)
+    for st in (down, tipped):
+        assert np.allclose(t._measure(twin(st), bound), t._measure(st, world_bound), atol=1e-6)
+        assert np.allclose(t._measure(st, world_bound), t._measure(st, g), atol=2e-3)
+    assert t.progress(twin(down), bound) == t.progress(down, world_bound) == 1.0
