@@ -204,3 +204,30 @@ class _Factory:
         d = self.root / name
         d.mkdir()
         return d
+
+
+def test_a_compact_objects_origin_stays_at_its_centre_of_mass(cucumber_twin, tmp_path):
+    """A charger's brick with its cable: elongated enough for an axis (along the cable), too
+    compact for the footprint's middle, which the cable pulls 17 mm off the brick
+    (CENTRE_MIN_ELONGATION); the centre of mass stays 5 mm from it."""
+    import trimesh
+
+    from pwtf.plan.mpc import CENTRE_MIN_ELONGATION
+
+    _, gt_json = cucumber_twin
+    rec_json = _as_reconstructed(gt_json, tmp_path / "rec")
+    data = json.loads(rec_json.read_text())
+    (o,) = [o for o in data["objects"] if o["name"] == "cucumber"]
+    brick = trimesh.creation.box([0.038, 0.030, 0.025])
+    cable = trimesh.creation.box(
+        [0.008, 0.040, 0.008], trimesh.transformations.translation_matrix([0, 0.035, 0])
+    )
+    charger = trimesh.util.concatenate([brick, cable])
+    charger.apply_translation(-charger.center_mass)
+    charger.export((rec_json.parent / o["urdf"]).parent / "visual.obj")
+    rec = schemas.load(rec_json, Twin)
+    axes = object_axes(rec, rec_json)
+    _, elongation = footprint_axis(charger.vertices)
+    assert AXIS_MIN_ELONGATION <= elongation < CENTRE_MIN_ELONGATION
+    assert _mod_pi(axes["cucumber"].yaw - math.pi / 2) < 1e-6  # along the cable
+    assert axes["cucumber"].centre == (0.0, 0.0)
