@@ -190,16 +190,13 @@ def hand_axes(state: SceneState) -> tuple[float, float]:
     return math.atan2(R[1, 0], R[0, 0]), math.acos(float(np.clip(-R[2, 2], -1.0, 1.0)))
 
 
-def approach(
-    state: SceneState, grasp_point, axis_yaw: float | None = None, clear: float = 0.1, period: float = math.pi
-) -> float:
+def approach(state: SceneState, grasp_point, axis_yaw: float | None = None, clear: float = 0.1) -> float:
     """Dense score in [0, 1) of the open gripper coming down onto ``grasp_point`` (table frame)
-    from above, the fingers closing across ``axis_yaw`` (None: any yaw, e.g. a round cup), or
-    across any yaw ``period`` from it (pi/2: either pair of sides of a near-square block)."""
+    from above, the fingers closing across ``axis_yaw`` (None: any yaw, e.g. a round cup)."""
     if state.robot is None:
         return 0.0
     yaw, tilt = hand_axes(state)
-    yaw_err = 0.0 if axis_yaw is None else abs(math.remainder(yaw - axis_yaw, period))
+    yaw_err = 0.0 if axis_yaw is None else abs(math.remainder(yaw - axis_yaw, math.pi))
     ee, g = np.asarray(state.robot.ee_position, float), np.asarray(grasp_point, float)
     dxy = float(np.hypot(*(ee[:2] - g[:2])))
     # Come down only once above the object and turned across it (6 cm per radian of yaw error).

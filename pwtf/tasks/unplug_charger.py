@@ -19,8 +19,6 @@ from the socket (set down elsewhere).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from pwtf.schemas import Pose, World
@@ -104,10 +102,7 @@ class UnplugCharger(Task):
         plug = state.objects[goal["object"]]
         grasp = np.asarray(plug.position, float) + [0.0, 0.0, goal["grip_height"]]
         if not holding(state, goal["object"], grasp):
-            # Either pair of the brick's sides (38 x 30 mm, both well inside the hand's 8 cm): a
-            # reconstructed charger's long axis runs along its cable, 90 degrees from the asset's.
-            score = approach(state, grasp, yaw_of(plug.quaternion), period=math.pi / 2)
-            return max(staged(False, score, 0.0), 0.25 * out)
+            return max(staged(False, approach(state, grasp, yaw_of(plug.quaternion)), 0.0), 0.25 * out)
         return staged(True, 0.0, out)
 
     def scripted_solution(self, world: World, state: SceneState | None = None) -> list:

@@ -3,8 +3,6 @@ joint (holds light pushes, gives way to a pull), a scripted Franka, the ground-t
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pybullet as p
 import pytest
@@ -216,24 +214,3 @@ def test_bound_goal_measures_from_the_start_in_a_twins_own_frames(worlds, client
     assert grasp_z(twin_start, g) - grasp_z(start, g) > 0.04
     assert grasp_z(twin_start, bound) == pytest.approx(grasp_z(start, g), abs=1e-3)
     assert t.bind(g, start)["grip_height"] == pytest.approx(g["grip_height"], abs=1e-3)
-
-
-def test_approach_takes_either_pair_of_the_bricks_sides():
-    """The charger's brick is near square: the hand turned a quarter turn from its axis comes
-    down as well (a reconstructed charger's axis runs along its cable, 90 degrees from the
-    asset's); half-way between, at 45 degrees across its corners, it does not."""
-    from pwtf.sim.robot import down_quat
-    from pwtf.tasks.more_common import approach
-    from pwtf.tasks.state import ObjectState, RobotState, SceneState
-
-    grasp = [0.5, 0.1, 0.04]
-
-    def hand(yaw):
-        r = RobotState([0.5, 0.1, 0.06], list(down_quat(yaw)), 0.08)
-        return SceneState(objects={"charger": ObjectState([0.5, 0.1, 0.02], [0, 0, 0, 1])}, robot=r)
-
-    along, quarter, corner = (
-        approach(hand(y), grasp, 0.3, period=math.pi / 2) for y in (0.3, 0.3 + math.pi / 2, 1.085)
-    )
-    assert quarter == pytest.approx(along, abs=1e-6) and corner < along - 0.1
-    assert approach(hand(0.3 + math.pi / 2), grasp, 0.3) < along - 0.1  # a rod's axis: one way only
