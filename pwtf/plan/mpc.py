@@ -309,9 +309,9 @@ def object_axes(twin: Twin, twin_json) -> dict[str, ObjectAxis]:
     each elongated reconstructed object's frame by the long axis of its footprint
     (:func:`footprint_axis` on its collision mesh), and moves a rod's origin from the centre of
     mass to the footprint's middle (:data:`CENTRE_MIN_ELONGATION`): the twin's own geometry,
-    never the ground truth. Without the turn
-    the approach measure asked the fingers to close along the reconstructed cucumber (it lies
-    along y; its frame says x), and the default main job's first pinch came at step 27 of 30;
+    never the ground truth. Without the turn the approach measure asked the fingers to close along
+    the reconstructed cucumber (it lies along y; its frame says x), and the default main job's
+    first pinch came at step 27 of 30;
     without the move a drum stick's head and grasp points, offsets from the middle of its length,
     sat 8-11 mm towards its heavy head (play_drum_s0, lowest_tune_s0), a bar's width off on the
     xylophone. A ground-truth twin's frames are the assets' own: none."""
@@ -329,14 +329,14 @@ def object_axes(twin: Twin, twin_json) -> dict[str, ObjectAxis]:
         if len(pts) < 3:
             continue
         yaw, elongation = footprint_axis(pts)
-        if elongation >= AXIS_MIN_ELONGATION:
+        if elongation < AXIS_MIN_ELONGATION:
+            continue
+        centre = (0.0, 0.0)
+        if elongation >= CENTRE_MIN_ELONGATION:
             u = np.array([math.cos(yaw), math.sin(yaw)])
-            v = np.array([-u[1], u[0]])
-            along, across = pts[:, :2] @ u, pts[:, :2] @ v
-            centre = ((along.max() + along.min()) / 2, (across.max() + across.min()) / 2)
-            if elongation < CENTRE_MIN_ELONGATION:
-                centre = (0.0, 0.0)
-            out[o.name] = ObjectAxis(yaw, (float(centre[0]), float(centre[1])))
+            along, across = pts[:, :2] @ u, pts[:, :2] @ [-u[1], u[0]]
+            centre = (float(along.max() + along.min()) / 2, float(across.max() + across.min()) / 2)
+        out[o.name] = ObjectAxis(yaw, centre)
     return out
 
 

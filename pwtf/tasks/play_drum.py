@@ -46,8 +46,8 @@ class PlayDrum(Task):
         """The drum's frame height at the start: the membrane's height is given from the drum's
         bottom (see :func:`pwtf.tasks.more_common.bind_frame_heights`). A reconstructed drum's
         frame sits at its solid's centre of mass, about half its height up: read from there the
-        membrane stood 4-5 cm above the real one, so the head on the shell, below the membrane,
-        counted as on it in the twin (play_drum_s0). The stick's offsets: :func:`bind_stick`."""
+        membrane stood 5 cm above the real one, so a held stick touching the drum anywhere inside
+        its radius counted as a hit in the twin (play_drum_s0). The stick's offsets: :func:`bind_stick`."""
         from pwtf.tasks.more_common import bind_frame_heights, bind_stick
 
         return bind_stick(bind_frame_heights(goal, start, [goal["target"]]), start)
