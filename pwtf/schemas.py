@@ -176,6 +176,11 @@ class BreakableJoint:
     """Child URDF link or named part ('' = the child's base)."""
     filter_steps: int = 8
     """Moving average of the pull over this many simulation steps (contact spikes do not break it)."""
+    collide_connected: bool = True
+    """Whether the child and its parent collide while connected. A reconstructed twin sets False:
+    its plug and socket are two solids fused where the socket's recess was never seen, so a push on
+    the plug drove it into the socket's solid and the contact, not a pull, broke the joint. Once
+    broken, the two collide again as soon as they no longer touch."""
 
     def validate(self):
         if not self.name or not self.parent:

@@ -445,6 +445,10 @@ class Breakable:
     last: tuple | None = None
     saved: OrderedDict = field(default_factory=OrderedDict)
     """Signature (:meth:`_signature`) of a saved state -> its joint record (:meth:`snapshot`)."""
+    collisions_off: bool = False
+    """The child and parent do not collide now: ``spec.collide_connected`` is False and the joint
+    is connected, or broke and the two still touch (turned back on when they come apart: turning it
+    on with the two inside each other would fling the child out)."""
 
     @property
     def connected(self) -> bool:
@@ -504,6 +508,22 @@ class Breakable:
         p.changeConstraint(
             self.constraint, maxForce=MAX_FORCE_FACTOR * self.spec.break_force, physicsClientId=cid
         )
+        if not self.spec.collide_connected:
+            self._collide(cid, False)
+
+    def _collide(self, cid: int, on: bool) -> None:
+        if on == (not self.collisions_off):
+            return
+        (pb, pl), (cb, cl) = self.parent, self.child
+        p.setCollisionFilterPair(pb, cb, pl, cl, int(on), physicsClientId=cid)
+        self.collisions_off = not on
+
+    def _collide_once_apart(self, cid: int) -> None:
+        """Broken (or free) with collisions off: turn them back on once child and parent are apart."""
+        if self.constraint is None and self.collisions_off:
+            (pb, pl), (cb, cl) = self.parent, self.child
+            if not p.getClosestPoints(pb, cb, 0.0, pl, cl, physicsClientId=cid):
+                self._collide(cid, True)
 
     def disconnect(self, cid: int) -> None:
         if self.constraint is not None:
@@ -526,6 +546,7 @@ class Breakable:
             self.broke_at = None  # a state from before the break (or plugged in by hand)
         else:
             self.disconnect(cid)
+            self._collide_once_apart(cid)
         self.history = deque([0.0] * self.spec.filter_steps, maxlen=self.spec.filter_steps)
         self.pull = 0.0
         self.last = sig
@@ -546,6 +567,7 @@ class Breakable:
             broke_at=self.broke_at,
             history=[float(v) for v in self.history],
             pull=float(self.pull),
+            collisions_off=bool(self.collisions_off),
             signature=[float(v) for v in sig] if all(math.isfinite(v) for v in sig) else None,
         )
         self._remember(sig, record)
@@ -558,6 +580,8 @@ class Breakable:
         self.disconnect(cid)
         if record["connected"]:
             self.connect(cid)
+        else:
+            self._collide(cid, not record.get("collisions_off", False))
         self.broke_at = record.get("broke_at")
         n = self.spec.filter_steps
         history = [float(v) for v in record.get("history", [])][-n:]
@@ -585,6 +609,7 @@ class Breakable:
             if self.pull > self.spec.break_force:
                 self.disconnect(cid)
                 self.broke_at = step
+        self._collide_once_apart(cid)
         self.last = self._signature(cid)
 
 

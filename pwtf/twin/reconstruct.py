@@ -1214,6 +1214,8 @@ def attach_plugs(objects: list[TwinObject], plugs: dict[str, PlugSpec]) -> None:
                 pose=Pose(list(pos), list(quat)),
                 break_force=float(plug.break_force),
                 axis=axis,
+                # The socket's recess was never seen: plug and socket are fused solids here.
+                collide_connected=False,
             )
         )
 

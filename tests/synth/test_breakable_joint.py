@@ -274,3 +274,38 @@ def test_joint_records_of_another_state_or_none_fall_back_to_the_seat(tmp_path, 
     push(lw, [0.0, 0.0, 15.0], 30, until_broken=True)
     W.restore_state_file(lw, seated)
     assert b.connected and b.broke_at is None
+
+
+def embedded_world(tmp_path, collide_connected: bool) -> World:
+    """The plug held 5 mm inside the block's top, as a reconstructed twin's plug sits fused with
+    its socket (the recess never seen)."""
+    w = world(tmp_path)
+    plug = w.objects[1]
+    plug.pose = Pose([0.3, 0.1, 0.045])
+    plug.breakable_joints[0].pose = Pose([0.0, 0.0, 0.025])
+    plug.breakable_joints[0].collide_connected = collide_connected
+    return w
+
+
+def test_an_embedded_plug_is_broken_by_the_contact_unless_it_skips_collisions_while_connected(
+    tmp_path, client
+):
+    lw = W.build_world(embedded_world(tmp_path, True), client, base_dir=tmp_path)
+    lw.step(60)
+    assert not lw.breakables["plug/socket"].connected  # pushed out by the overlap: no pull at all
+    p.resetSimulation(physicsClientId=client)
+    lw = W.build_world(embedded_world(tmp_path, False), client, base_dir=tmp_path)
+    b = lw.breakables["plug/socket"]
+    lw.step(240)
+    push(lw, [0.0, 0.0, -30.0], 60)  # pressed in: still held, not through the block
+    assert b.connected and b.collisions_off and b.seat_error(client)[0] < 1e-3
+    push(lw, [0.0, 0.0, 15.0], 60, until_broken=True)  # a pull above the break force
+    assert not b.connected and b.collisions_off  # still inside the block: no contact to fling it
+    push(lw, [0.0, 0.0, 0.6], 90)  # lifted clear (just above its 0.49 N weight), then let go
+    assert not b.collisions_off
+    lw.step(240)
+    # Dropped back, it lands on the block's top (0.04 m) instead of falling through it.
+    assert 0.045 < plug_z(lw) < 0.06, plug_z(lw)
+    # Collision state comes back with a saved joint record.
+    rec = b.snapshot(client)
+    assert rec["collisions_off"] is False

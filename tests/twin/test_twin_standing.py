@@ -226,6 +226,8 @@ def test_a_plugged_charger_holds_until_pulled_past_its_guessed_force(tmp_path, p
         o for o in schemas.load(tmp_path / "twin.json", schemas.Twin).objects if o.name == "charger"
     )
     assert len(charger.breakable_joints) == int(plugged)
+    # Fused with the strip where its recess was never seen: no contact between them while plugged.
+    assert all(not j.collide_connected for j in charger.breakable_joints)
     tw = load(tmp_path / "twin.json")
     try:
         if not plugged:
