@@ -905,7 +905,7 @@ def plan(
     names = role_name_map(world, twin)
     check_goal_names(world, twin, names, twin_json)
     axes = object_axes(twin, twin_json)
-    goal = twin_goal(task, world.goal, twin_json, names, axes)
+    goal = task.plan_goal(twin_goal(task, world.goal, twin_json, names, axes))
     critic = make_critic(critic_cfg, score_fn=oracle_score_fn(task, goal, names, axes))
     if hasattr(critic, "set_stages"):  # the oracle's subtasks: the task's progress stages
         critic.set_stages(task.subtasks(goal), oracle_stage_fn(task, goal, names, axes))

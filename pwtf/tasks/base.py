@@ -46,6 +46,12 @@ class Task:
         the assets' frames do not carry over. Default: the goal as it is."""
         return goal
 
+    def plan_goal(self, goal: dict) -> dict:
+        """The goal the planner aims at in a twin (its success stops the episode, its progress is
+        the oracle's score): the task's goal, tightened where a twin's outcome is known not to carry
+        over to the world. The score judges both worlds by the task's own goal. Default: unchanged."""
+        return goal
+
     def progress(self, state: SceneState, goal: dict) -> float:
         """Dense score in [0, 1]; 1 when the goal is reached."""
         raise NotImplementedError

@@ -59,6 +59,14 @@ class WaterPlant(Task):
         }
         return Layout([pot.obj, cup.obj] + [d.obj for d in extra], [], goal)
 
+    def plan_goal(self, goal: dict) -> dict:
+        """The planner pours with the hand tilted past the threshold too (``hand_tilt_threshold``),
+        not only the cup: a cup pivots in a twin's fingers far more than in the world's. On the
+        default water_plant_s0 twin, full seeds 1 and 2 ended "poured" in the twin with the hand
+        at 0.58 / 0.42 rad and the cup at 0.95 / 1.06 rad; the same motion in the world left the cup
+        at 0.74 / 0.48 rad (it pivoted 0.06-0.23 rad there), short of 0.785."""
+        return {**goal, "hand_tilt_threshold": goal["tilt_threshold"]}
+
     def bind(self, goal: dict, start: SceneState) -> dict:
         """The cup's and the pot's frame heights at the start: the mouth and the rim are given
         from their bottoms (see :func:`pwtf.tasks.more_common.bind_frame_heights`)."""
@@ -78,7 +86,12 @@ class WaterPlant(Task):
 
     def success(self, state: SceneState, goal: dict) -> bool:
         d, h, tilt = self.measure(state, goal)
-        return d < goal["rim_radius"] and h > 0.0 and tilt > goal["tilt_threshold"]
+        return (
+            d < goal["rim_radius"]
+            and h > 0.0
+            and tilt > goal["tilt_threshold"]
+            and _hand_tilt(state) >= goal.get("hand_tilt_threshold", 0.0)
+        )
 
     def progress(self, state: SceneState, goal: dict) -> float:
         """Dense and staged: the open gripper comes down onto the cup's rim (a funnel distance over
@@ -107,6 +120,9 @@ class WaterPlant(Task):
         carried = 1.0 - cost / (goal["start_distance_xy"] + 0.3)
         over = float(d < goal["rim_radius"] and h > 0.0)
         tilted = over * float(np.clip(tilt / goal["tilt_threshold"], 0.0, 1.0))
+        if goal.get("hand_tilt_threshold"):  # the planner's goal: the hand must tilt too
+            hand = float(np.clip(_hand_tilt(state) / goal["hand_tilt_threshold"], 0.0, 1.0))
+            tilted = min(tilted, over * hand)
         return staged(True, 0.0, 0.7 * carried + 0.3 * tilted)
 
     def scripted_solution(self, world: World, state: SceneState | None = None) -> list:
@@ -136,6 +152,13 @@ class WaterPlant(Task):
             Waypoint("move", (px, py, carry), tip, speed=0.1),
             Waypoint("wait", steps=60),
         ]
+
+
+def _hand_tilt(state: SceneState) -> float:
+    """The hand's tilt from pointing down (rad; 0 without a robot)."""
+    from pwtf.tasks.more_common import hand_axes
+
+    return 0.0 if state.robot is None else hand_axes(state)[1]
 
 
 def _above_frame(goal: dict, role: str, height: float) -> float:

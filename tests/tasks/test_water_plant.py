@@ -136,3 +136,25 @@ def test_bound_goal_reads_mouth_and_rim_in_a_twins_own_frames(worlds, client):
     assert np.allclose(t.measure(twin(poured), bound), t.measure(poured, world_bound), atol=1e-6)
     assert np.allclose(t.measure(poured, world_bound), t.measure(poured, g), atol=2e-3)
     assert not t.success(twin(start), bound)
+
+
+def test_the_planners_goal_wants_the_hand_tilted_too(worlds, client):
+    """Task.plan_goal: a cup pivoting in a twin's fingers "poured" with the hand barely tilted, a
+    pour the world did not repeat (issue 8). The planner's goal needs the hand past the threshold;
+    the score's goal, the task's own, only the cup."""
+    t = get_task(TASK)
+    lw = load(worlds, 0, client, robot=True)
+    g = lw.world.goal
+    plan_goal = t.plan_goal(g)
+    assert plan_goal["hand_tilt_threshold"] == g["tilt_threshold"] and "hand_tilt_threshold" not in g
+    pot = np.asarray(capture(lw).objects["plant_pot"].position)
+    _hold_cup(lw, pot[:2] + [0.01, 0.0], pot[2] + g["rim_z"] + 0.05, math.radians(70))
+    st = capture(lw)  # the hand points down at home
+    assert t.success(st, g) and not t.success(st, plan_goal)
+    lw.robot.close()
+    p.resetSimulation(physicsClientId=client)
+    lw = load(worlds, 0, client, robot=True)
+    lw.robot.execute(t.scripted_solution(lw.world, capture(lw)))  # tips the hand itself by 1.2 rad
+    end = capture(lw)
+    assert t.success(end, g) and t.success(end, plan_goal)
+    lw.robot.close()
