@@ -404,6 +404,14 @@ JOINT_MEMORY = 64
 JOINTS_SUFFIX = ".joints.json"
 """The file beside a saved ``.bullet`` state that holds its break-away joints (see :func:`save_joint_states`)."""
 
+JAMMED = (0.003, 0.15)
+"""A connected child this far (m) or this much turned (rad) from its seat is being shoved, not
+pulled: its pull does not count towards the break. A constraint yields under a shove by a heavy
+body (the arm) that a socket's walls would take: on unplug_charger_s0's default twin the fingers
+pushed the charger sideways with 150-240 N, it turned 0.2-0.5 rad and moved 5 mm in its seat, and
+the constraint force of that yield read as a pull and broke the joint with nothing pulling. Pulled
+out by the gripper in the ground-truth twin, it had moved 0.8 mm and turned 0.04 rad at the break."""
+
 MAX_FORCE_FACTOR = 20.0
 """A breakable joint's constraint may apply up to this multiple of its break force (it must be able
 to carry more than the break force, or it would yield instead of breaking)."""
@@ -604,6 +612,9 @@ class Breakable:
                 value = float(force @ axis)
             else:
                 value = float(np.linalg.norm(force))
+            dist, ang = self.seat_error(cid)
+            if dist > JAMMED[0] or ang > JAMMED[1]:
+                value = min(value, 0.0)
             self.history.append(value)
             self.pull = float(np.mean(self.history))
             if self.pull > self.spec.break_force:

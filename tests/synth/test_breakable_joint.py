@@ -309,3 +309,26 @@ def test_an_embedded_plug_is_broken_by_the_contact_unless_it_skips_collisions_wh
     # Collision state comes back with a saved joint record.
     rec = b.snapshot(client)
     assert rec["collisions_off"] is False
+
+
+def test_a_shove_that_makes_the_constraint_yield_does_not_break_it(tmp_path, client):
+    """A heavy body ramming the plug sideways (as the arm's fingers did in a twin) makes the
+    constraint yield centimetres: that is a shove a socket's walls would take, not a pull. The
+    joint holds, the plug goes back to its seat, and a pull still breaks it (W.JAMMED)."""
+    lw = W.build_world(world(tmp_path), client, base_dir=tmp_path)
+    b = lw.breakables["plug/socket"]
+    shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[0.02, 0.02, 0.005], physicsClientId=client)
+    ram = p.createMultiBody(20.0, shape, -1, [0.265, 0.1, 0.128], physicsClientId=client)
+    p.setCollisionFilterPair(ram, lw.bodies["block"], -1, -1, 0, physicsClientId=client)
+    lw.step(2)
+    worst = 0.0
+    for _ in range(120):  # 1000 N into the plug's upper edge, its weight carried
+        pos = p.getBasePositionAndOrientation(ram, physicsClientId=client)[0]
+        p.applyExternalForce(ram, -1, [1000.0, 0.0, 9.81 * 20.0], pos, p.WORLD_FRAME, physicsClientId=client)
+        lw.step(1)
+        worst = max(worst, b.seat_error(client)[0])
+    assert worst > 0.01  # it did yield, by more than a centimetre
+    assert b.connected and b.seat_error(client)[0] < 0.002
+    p.removeBody(ram, physicsClientId=client)
+    push(lw, [0.0, 0.0, 15.0], 60, until_broken=True)
+    assert not b.connected
