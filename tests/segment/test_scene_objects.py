@@ -117,10 +117,12 @@ def _check_clicks(scene: str, profiles, tmp: Path) -> list[str]:
     return misses
 
 
-def test_clicks_lie_on_their_objects_in_every_profiles_world(tmp_path):
+@pytest.mark.parametrize("scene", ["water_plant_s1", "pair_shoes_s0"])
+def test_clicks_lie_on_their_objects_in_every_profiles_world(tmp_path, scene):
     """The ci profile's 5 cm board moves water_plant_s1's cup 34 cm from the default layout
-    (clicks of one layout for all profiles fail here; ~10 s: two layouts)."""
-    misses = _check_clicks("water_plant_s1", available("profile"), tmp_path)
+    (clicks of one layout for all profiles fail here; ~10 s: two layouts). pair_shoes' layouts
+    changed (5aa996e) without its clicks, and its default scans failed to segment a shoe."""
+    misses = _check_clicks(scene, available("profile"), tmp_path)
     assert not misses, "\n".join(misses)
 
 
