@@ -32,6 +32,10 @@ to 55 degrees), knocks whose outcome the ground-truth world's other masses and f
 repeat (issue 8)."""
 POT_CONTACT_W = 0.1
 """Metres of carry cost while the cup touches the pot (pouring never needs to press it)."""
+PLAN_TILT_MARGIN = 0.2
+"""Radians past :data:`TILT` the planner tilts the cup and the hand (:meth:`WaterPlant.plan_goal`)."""
+PLAN_RIM_FRACTION = 0.7
+"""Fraction of the rim's radius the planner keeps the mouth within (:meth:`WaterPlant.plan_goal`)."""
 
 
 @register_task
@@ -60,12 +64,21 @@ class WaterPlant(Task):
         return Layout([pot.obj, cup.obj] + [d.obj for d in extra], [], goal)
 
     def plan_goal(self, goal: dict) -> dict:
-        """The planner pours with the hand tilted past the threshold too (``hand_tilt_threshold``),
-        not only the cup: a cup pivots in a twin's fingers far more than in the world's. On the
-        default water_plant_s0 twin, full seeds 1 and 2 ended "poured" in the twin with the hand
-        at 0.58 / 0.42 rad and the cup at 0.95 / 1.06 rad; the same motion in the world left the cup
-        at 0.74 / 0.48 rad (it pivoted 0.06-0.23 rad there), short of 0.785."""
-        return {**goal, "hand_tilt_threshold": goal["tilt_threshold"]}
+        """The planner pours further in (:data:`PLAN_RIM_FRACTION` of the rim's radius) and
+        further over (:data:`PLAN_TILT_MARGIN`), with the hand tilted that far too
+        (``hand_tilt_threshold``), not only the cup: a cup pinched at its rim moves in the fingers
+        differently in a twin and in the world. On the default water_plant_s0 twin, full seeds 1
+        and 2 "poured" with the hand at 0.58 / 0.42 rad and the cup pivoted in the twin's fingers to
+        0.95 / 1.06 rad, where the world's cup stayed at 0.74 / 0.48; with the hand at the threshold
+        the world's cup hung 0.13 rad behind the hand (0.77 against 0.79 needed), or swung out of
+        the rim's circle (8.6 cm from the pot's axis, the twin's 5.8 cm, rim 7.0 cm)."""
+        tilt = goal["tilt_threshold"] + PLAN_TILT_MARGIN
+        return {
+            **goal,
+            "tilt_threshold": tilt,
+            "hand_tilt_threshold": tilt,
+            "rim_radius": PLAN_RIM_FRACTION * goal["rim_radius"],
+        }
 
     def bind(self, goal: dict, start: SceneState) -> dict:
         """The cup's and the pot's frame heights at the start: the mouth and the rim are given

@@ -146,7 +146,8 @@ def test_the_planners_goal_wants_the_hand_tilted_too(worlds, client):
     lw = load(worlds, 0, client, robot=True)
     g = lw.world.goal
     plan_goal = t.plan_goal(g)
-    assert plan_goal["hand_tilt_threshold"] == g["tilt_threshold"] and "hand_tilt_threshold" not in g
+    assert plan_goal["hand_tilt_threshold"] > g["tilt_threshold"] and "hand_tilt_threshold" not in g
+    assert plan_goal["rim_radius"] < g["rim_radius"]
     pot = np.asarray(capture(lw).objects["plant_pot"].position)
     _hold_cup(lw, pot[:2] + [0.01, 0.0], pot[2] + g["rim_z"] + 0.05, math.radians(70))
     st = capture(lw)  # the hand points down at home
