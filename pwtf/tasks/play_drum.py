@@ -22,6 +22,12 @@ from pwtf.tasks.state import SceneState
 ON_TOL = 0.005
 """Head bottom at most this far above the membrane counts as on it, metres."""
 
+PLAN_MAX_AXIS_Z = 0.0
+"""The planner's hit has the stick level or head-down (sin of its pitch at most this, see
+:meth:`PlayDrum.plan_goal`)."""
+HEAD_UP_W = 0.5
+"""Metres of held-stage cost per unit of head-up pitch (sin) beyond ``max_axis_z`` (planner's goal)."""
+
 
 @register_task
 class PlayDrum(Task):
@@ -52,6 +58,15 @@ class PlayDrum(Task):
 
         return bind_stick(bind_frame_heights(goal, start, [goal["target"]]), start)
 
+    def plan_goal(self, goal: dict) -> dict:
+        """The planner's hit has the stick level or pointing head-down (``max_axis_z``), as the
+        scripted strike has it: a head-up stick (the hand lower than the head) pivots in the
+        fingers when the head meets the membrane, and differently in a twin and in the world. On
+        the default play_drum_s0 twin, full seeds 2 and 5 hit with the stick 1.1-1.4 degrees head-up
+        in the twin, where the world's stick pivoted to 5.6-6.3 degrees and left the head 8.6-9 mm
+        over the membrane; every ground-truth-twin hit there was head-down (1.6-8 degrees)."""
+        return {**goal, "max_axis_z": PLAN_MAX_AXIS_Z}
+
     @staticmethod
     def membrane_centre(state: SceneState, goal: dict) -> np.ndarray:
         """Centre of the drum's membrane (its top), table frame."""
@@ -76,6 +91,7 @@ class PlayDrum(Task):
             and state.touching(goal["stick"], goal["target"])
             and d < goal["membrane_radius"]
             and h < ON_TOL
+            and _axis_z(state, goal) <= goal.get("max_axis_z", math.inf)
         )
 
     def progress(self, state: SceneState, goal: dict) -> float:
@@ -96,6 +112,8 @@ class PlayDrum(Task):
         # The hand stays above the drum's top (the handle is outside the shell when the head is
         # over the membrane): the head goes down by pitching the stick, not by sweeping it low.
         cost += 0.5 * max(0.0, float(top[2]) + 0.005 - float(grasp[2]))
+        if "max_axis_z" in goal:  # the planner's goal: level or head-down at the hit
+            cost += HEAD_UP_W * max(0.0, _axis_z(state, goal) - goal["max_axis_z"])
         return staged(True, 0.0, 1.0 - cost / (goal["start_distance_xy"] + 0.3))
 
     def scripted_solution(self, world: World, state: SceneState | None = None) -> list:
@@ -109,3 +127,12 @@ class PlayDrum(Task):
         target = (dx, dy, top + goal["head_radius"] - 0.004)
         # Head pointing away from the robot: the hand stays between the robot and the drum.
         return strike(world, state, target, math.atan2(dy - by, dx - bx), top + 0.06)
+
+
+def _axis_z(state: SceneState, goal: dict) -> float:
+    """Sin of the stick's pitch, tail to head (> 0: head up)."""
+    from pwtf.tasks.more_common import rot
+
+    s = state.objects[goal["stick"]]
+    u = np.asarray(goal["head_offset"], float)
+    return float((rot(s.quaternion) @ (u / np.linalg.norm(u)))[2])

@@ -106,3 +106,34 @@ def test_bound_goal_reads_membrane_and_head_in_a_twins_own_frames(worlds, client
     for st in (above, on_membrane):
         assert np.allclose(t.measure(twin(st), bound), t.measure(st, world_bound), atol=1e-3)
         assert np.allclose(t.measure(st, world_bound), t.measure(st, g), atol=5e-4)
+
+
+def test_the_planners_goal_wants_the_hit_level_or_head_down(worlds, client):
+    """Task.plan_goal: a head-up stick pivots in the fingers as its head meets the membrane, and
+    differently in a twin and in the world (full play_drum_s0 trials hit in the twin and left the
+    world's head 9 mm over the membrane, issue 8). The score's goal takes any pitch."""
+    import pybullet as p
+
+    t = get_task(TASK)
+    lw = load(worlds, 3, client, robot=True)
+    g = lw.world.goal
+    plan_goal = t.plan_goal(g)
+    drum = np.asarray(capture(lw).objects["drum"].position)
+    head = np.array([*drum[:2], drum[2] + g["membrane_z"] + g["head_radius"] - 0.001])
+    for pitch, planner_counts in ((-0.05, True), (0.1, False)):  # 2.9 degrees head-down, 5.7 up
+        q = p.getQuaternionFromEuler([0.0, -pitch, 0.3])
+        R = np.array(p.getMatrixFromQuaternion(q)).reshape(3, 3)
+        base = head - R @ np.asarray(g["head_offset"])
+        p.resetBasePositionAndOrientation(lw.bodies["drum_stick"], base.tolist(), q, physicsClientId=client)
+        lw.step(1)
+        st = with_hold(capture(lw), "drum_stick")
+        assert t.success(st, g), pitch
+        assert t.success(st, plan_goal) == planner_counts, pitch
+    assert t.progress(st, plan_goal) < 1.0
+    lw.robot.close()
+    p.resetSimulation(physicsClientId=client)
+    lw = load(worlds, 0, client, robot=True)
+    lw.robot.execute(t.scripted_solution(lw.world, capture(lw)))  # the strike tips the head down
+    end = capture(lw)
+    assert t.success(end, g) and t.success(end, plan_goal)
+    lw.robot.close()
