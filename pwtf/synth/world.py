@@ -410,7 +410,9 @@ pulled: its pull does not count towards the break. A constraint yields under a s
 body (the arm) that a socket's walls would take: on unplug_charger_s0's default twin the fingers
 pushed the charger sideways with 150-240 N, it turned 0.2-0.5 rad and moved 5 mm in its seat, and
 the constraint force of that yield read as a pull and broke the joint with nothing pulling. Pulled
-out by the gripper in the ground-truth twin, it had moved 0.8 mm and turned 0.04 rad at the break."""
+out by the gripper in the ground-truth twin, it had moved 0.8 mm and turned 0.04 rad at the break.
+It stays jammed until back in its seat (:data:`SEAT_TOLERANCE`): a constraint springing back from a
+0.15 rad twist pulled 38 N with the fingers pushing 5 N (seed 4 there)."""
 
 MAX_FORCE_FACTOR = 20.0
 """A breakable joint's constraint may apply up to this multiple of its break force (it must be able
@@ -453,6 +455,8 @@ class Breakable:
     last: tuple | None = None
     saved: OrderedDict = field(default_factory=OrderedDict)
     """Signature (:meth:`_signature`) of a saved state -> its joint record (:meth:`snapshot`)."""
+    jammed: bool = False
+    """Shoved out of its seat (:data:`JAMMED`) and not back in it since: its pull does not count."""
     collisions_off: bool = False
     """The child and parent do not collide now: ``spec.collide_connected`` is False and the joint
     is connected, or broke and the two still touch (turned back on when they come apart: turning it
@@ -557,6 +561,7 @@ class Breakable:
             self._collide_once_apart(cid)
         self.history = deque([0.0] * self.spec.filter_steps, maxlen=self.spec.filter_steps)
         self.pull = 0.0
+        self.jammed = False
         self.last = sig
 
     def _remember(self, sig: tuple, record: dict) -> None:
@@ -576,6 +581,7 @@ class Breakable:
             history=[float(v) for v in self.history],
             pull=float(self.pull),
             collisions_off=bool(self.collisions_off),
+            jammed=bool(self.jammed),
             signature=[float(v) for v in sig] if all(math.isfinite(v) for v in sig) else None,
         )
         self._remember(sig, record)
@@ -595,6 +601,7 @@ class Breakable:
         history = [float(v) for v in record.get("history", [])][-n:]
         self.history = deque([0.0] * (n - len(history)) + history, maxlen=n)
         self.pull = float(record.get("pull", 0.0))
+        self.jammed = bool(record.get("jammed", False))
         self.last = self._signature(cid) if sig is None else sig
         self._remember(self.last, record)
 
@@ -614,6 +621,10 @@ class Breakable:
                 value = float(np.linalg.norm(force))
             dist, ang = self.seat_error(cid)
             if dist > JAMMED[0] or ang > JAMMED[1]:
+                self.jammed = True
+            elif dist <= SEAT_TOLERANCE[0] and ang <= SEAT_TOLERANCE[1]:
+                self.jammed = False
+            if self.jammed:
                 value = min(value, 0.0)
             self.history.append(value)
             self.pull = float(np.mean(self.history))

@@ -321,13 +321,16 @@ def test_a_shove_that_makes_the_constraint_yield_does_not_break_it(tmp_path, cli
     ram = p.createMultiBody(20.0, shape, -1, [0.265, 0.1, 0.128], physicsClientId=client)
     p.setCollisionFilterPair(ram, lw.bodies["block"], -1, -1, 0, physicsClientId=client)
     lw.step(2)
-    worst = 0.0
+    worst, jammed = 0.0, []
     for _ in range(120):  # 1000 N into the plug's upper edge, its weight carried
         pos = p.getBasePositionAndOrientation(ram, physicsClientId=client)[0]
         p.applyExternalForce(ram, -1, [1000.0, 0.0, 9.81 * 20.0], pos, p.WORLD_FRAME, physicsClientId=client)
         lw.step(1)
         worst = max(worst, b.seat_error(client)[0])
+        jammed.append(b.jammed)
     assert worst > 0.01  # it did yield, by more than a centimetre
+    # Jammed from the shove until back in its seat (its spring-back is no pull either).
+    assert any(jammed) and not b.jammed
     assert b.connected and b.seat_error(client)[0] < 0.002
     p.removeBody(ram, physicsClientId=client)
     push(lw, [0.0, 0.0, 15.0], 60, until_broken=True)
