@@ -376,6 +376,12 @@ def rename_state(
     )
 
 
+def step_budget(task, max_steps: int) -> int:
+    """The episode's step budget: ``plan.mpc.max_steps`` (the paper's 30) times the task's
+    :attr:`pwtf.tasks.base.Task.step_budget_scale`."""
+    return max(1, round(max_steps * float(getattr(task, "step_budget_scale", 1.0))))
+
+
 def twin_goal(
     task, goal: dict, twin_json, names: Mapping[str, str], axes: Mapping[str, ObjectAxis] | None = None
 ) -> dict:
@@ -684,8 +690,9 @@ def run_episode(
         fingers_locked = 6 in locks
         prev_view: str | None = None
         prev_action = None
-        bar = tqdm(total=cfg.max_steps, desc=f"plan {scene}".strip(), unit="step", disable=not progress)
-        for k in range(cfg.max_steps):
+        max_steps = step_budget(task, cfg.max_steps)
+        bar = tqdm(total=max_steps, desc=f"plan {scene}".strip(), unit="step", disable=not progress)
+        for k in range(max_steps):
             if cfg.time_budget_s and time.perf_counter() - t_start > cfg.time_budget_s:
                 break
             timings: dict[str, float] = {}

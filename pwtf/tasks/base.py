@@ -56,6 +56,10 @@ class Task:
         """Dense score in [0, 1]; 1 when the goal is reached."""
         raise NotImplementedError
 
+    step_budget_scale: float = 1.0
+    """The task's planning budget as a multiple of ``plan.mpc.max_steps`` (the paper's 30 steps
+    for a task of one grasp and one move; a task of several such moves scales it)."""
+
     needs_rotation: bool = True
     """The task needs the gripper to turn (the oracle critic's ``action_subspace`` answer; False
     locks the rotation deltas at 0 in every planning step)."""

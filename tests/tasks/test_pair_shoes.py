@@ -363,3 +363,14 @@ def test_a_layout_that_starts_paired_is_placed_again(tmp_path, monkeypatch):
     paired, calls[:] = PS.LAYOUT_TRIES, []
     with pytest.raises(StageError, match="already paired"):
         t.build(np.random.default_rng(0), 0, W.AssetWriter(tmp_path / "b"))
+
+
+def test_two_carries_get_one_and_a_half_budgets():
+    """pair_shoes plans 45 steps where plan.mpc.max_steps gives a one-move task 30 (the ground-truth
+    twin ended 0.93-0.96 done after 30); every other task keeps the configured budget."""
+    from pwtf.plan.mpc import step_budget
+    from pwtf.tasks import known_tasks
+
+    assert step_budget(get_task("pair_shoes"), 30) == 45
+    assert step_budget(get_task("pair_shoes"), 8) == 12
+    assert all(step_budget(get_task(n), 30) == 30 for n in known_tasks() if n != "pair_shoes")
