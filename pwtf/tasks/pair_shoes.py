@@ -292,9 +292,9 @@ class PairShoes(Task):
     step_budget_scale = 1.5
     """Two pairs, two grasp-and-carry moves, each as long as a whole one-move task: at the action's
     bounds (0.1 m, 0.2 rad a step) the default pair_shoes_s0 ground-truth twin needed 7 steps to
-    turn the open hand across the first shoe, 6-7 to carry it, 8-9 to reach the second: 4 of 6
-    of its 5 failures ended at progress 0.93-0.96 after 30 steps, one short carry from success
-    (issue 8)."""
+    turn the open hand across the first shoe, 6-7 to carry it, 8-9 to reach the second: it won 1
+    of 6 seeds in 30 steps, and 4 of its 5 failures ended at progress 0.93-0.96, one short carry
+    from success (issue 8)."""
 
     def build(self, rng, distractors, assets, keep_out=()) -> Layout:
         shoes, pairs = [], []
