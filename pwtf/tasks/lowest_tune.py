@@ -85,7 +85,15 @@ class LowestTune(Task):
             nearest = min(others, key=lambda c: float(np.linalg.norm((c - centre)[:2])))
             local = rot(bar.quaternion).T @ (nearest - centre)
             turn = math.remainder(math.atan2(local[1], local[0]), math.pi)
-        return {**bind_stick(goal, start), "target_turn": float(turn)}
+        out = {**bind_stick(goal, start), "target_turn": float(turn)}
+        entry = next((b for b in goal.get("bars", []) if b["name"] == goal["target"]), None)
+        if entry is not None and "offset" in entry:
+            # The bar's top over the table, from the xylophone's bottom (it stands on the table):
+            # a reconstructed bar's frame sits at its solid's centre of mass, which the fused
+            # rails below pull down (lowest_tune_s0's default twin: the head touching the bar read
+            # 8-10 mm above its top, never within ON_TOL).
+            out["target_top_z"] = float(entry["offset"][2] + goal["target_half_extents"][2])
+        return out
 
     @staticmethod
     def measure(state: SceneState, goal: dict) -> tuple[float, float]:
@@ -97,6 +105,8 @@ class LowestTune(Task):
         c, s = math.cos(goal.get("target_turn", 0.0)), math.sin(goal.get("target_turn", 0.0))
         local[:2] = [c * local[0] + s * local[1], -s * local[0] + c * local[1]]  # into the bar's axes
         out = math.hypot(max(abs(local[0]) - hx, 0.0), max(abs(local[1]) - hy, 0.0))
+        if "target_top_z" in goal:
+            return float(out), float(head[2] - goal["head_radius"] - goal["target_top_z"])
         return float(out), float(local[2] - goal["head_radius"] - hz)
 
     def success(self, state: SceneState, goal: dict) -> bool:
@@ -133,6 +143,8 @@ class LowestTune(Task):
         bar = state.objects[goal["target"]]
         hx, hy, hz = goal["target_half_extents"]
         target = point(bar.position, bar.quaternion, [0, 0, hz]) + [0.0, 0.0, goal["head_radius"] - 0.003]
+        if "target_top_z" in goal:
+            target[2] = goal["target_top_z"] + goal["head_radius"] - 0.003
         cost = funnel_cost(head_point(state, goal), target, 0.08, 0.5 * goal["head_radius"])
         # The head goes down by tipping the stick head-down, the hand clear of the bars.
         cost += HEAD_UP_W * head_up_cost(state, goal)

@@ -124,3 +124,30 @@ def _xylophone_yaw(worlds, seed):
 
     world = schemas.load(worlds[seed][0] / "world.json", schemas.World)
     return yaw_of(next(o for o in world.objects if o.name == world.goal["target"]).pose.quaternion)
+
+
+def test_bound_goal_reads_the_bars_top_from_the_table_not_its_frame(worlds, client):
+    """A reconstructed bar's frame sits at its solid's centre of mass, which the fused rails below
+    pull down: on lowest_tune_s0's default twin the head touching the bar read 8-10 mm above its
+    top (ON_TOL 5 mm), so the twin never saw a hit. Bound (Task.bind: the top's height from the
+    xylophone's bottom) the head on the bar reads on it, as in the world."""
+    from pwtf.tasks.lowest_tune import ON_TOL
+    from pwtf.tasks.more_common import point, yaw_of
+
+    t = get_task(TASK)
+    lw = load(worlds, 0, client)
+    g = lw.world.goal
+    start = capture(lw)
+    bar = start.objects[g["target"]]
+    hz = g["target_half_extents"][2]
+    head = point(bar.position, bar.quaternion, [0.0, 0.0, hz + g["head_radius"] - 0.001])
+    put_head(lw, "drum_stick", head.tolist(), yaw_of(bar.quaternion) + math.pi / 2)
+    st = with_hold(capture(lw), "drum_stick")
+
+    def twin(state):
+        return reframe(state, g["target"], [0.0, 0.0, -0.009])
+
+    world_h = t.measure(st, t.bind(g, start))[1]
+    assert abs(world_h - t.measure(st, g)[1]) < 5e-4 and world_h < ON_TOL
+    assert abs(t.measure(twin(st), t.bind(g, twin(start)))[1] - world_h) < 5e-4
+    assert t.measure(twin(st), g)[1] > ON_TOL  # unbound: the head on the bar reads 9 mm above it
