@@ -14,7 +14,7 @@ ground-truth twin carries the same joint, and saved states carry its state (conn
 
 Success (unchanged by the joint): the charger is out of the socket by a distance, its core's bottom
 at least :data:`OUT_HEIGHT` above the strip's top, or the charger moved :data:`OUT_SIDE` sideways
-from the socket (set down elsewhere).
+from the socket (set down elsewhere). The planner aims further (:meth:`UnplugCharger.plan_goal`).
 """
 
 from __future__ import annotations
@@ -33,6 +33,10 @@ OUT_HEIGHT = 0.01
 """Core bottom this far above the strip's top counts as out, metres."""
 OUT_SIDE = 0.03
 """Or the charger this far (horizontally) from its socket."""
+PLAN_OUT_HEIGHT = 0.03
+"""The planner's goal (:meth:`UnplugCharger.plan_goal`): the core's bottom this far over the strip."""
+PLAN_OUT_SIDE = 0.05
+"""Or the charger this far from its socket, in the planner's goal."""
 
 
 @register_task
@@ -52,6 +56,13 @@ class UnplugCharger(Task):
         plug.obj.pose = Pose([float(v) for v in seat], list(strip.obj.pose.quaternion))
         goal = {"type": "unplug", "object": "charger", "socket_of": "power_strip", **info}
         return Layout([strip.obj, plug.obj] + [d.obj for d in extra], [], goal)
+
+    def plan_goal(self, goal: dict) -> dict:
+        """The planner pulls the charger well clear (:data:`PLAN_OUT_HEIGHT`, 3 cm, not 1 cm; or
+        :data:`PLAN_OUT_SIDE` sideways): a grasp on a reconstructed charger's hull lifts the real
+        one by less. On the default unplug_charger_s0 twin, full seed 0 stopped at the twin's first
+        success (the core 1 cm out) with the world's charger held but only 6.4 mm out."""
+        return {**goal, "out_height": PLAN_OUT_HEIGHT, "out_side": PLAN_OUT_SIDE}
 
     def bind(self, goal: dict, start: SceneState) -> dict:
         """Record where the charger starts in the strip's frame (``start_local``): plugged in, that is
@@ -83,7 +94,7 @@ class UnplugCharger(Task):
 
     def success(self, state: SceneState, goal: dict) -> bool:
         up, side = self.measure(state, goal)
-        return up > OUT_HEIGHT or side > OUT_SIDE
+        return up > goal.get("out_height", OUT_HEIGHT) or side > goal.get("out_side", OUT_SIDE)
 
     def progress(self, state: SceneState, goal: dict) -> float:
         """Dense and staged: the open gripper comes down onto the charger (a funnel distance over
@@ -94,10 +105,9 @@ class UnplugCharger(Task):
         if self.success(state, goal):
             return 1.0
         up, side = self.measure(state, goal)
+        out_h, out_s = goal.get("out_height", OUT_HEIGHT), goal.get("out_side", OUT_SIDE)
         out = float(
-            np.clip(
-                max((up + goal["socket_depth"]) / (goal["socket_depth"] + OUT_HEIGHT), side / OUT_SIDE), 0, 1
-            )
+            np.clip(max((up + goal["socket_depth"]) / (goal["socket_depth"] + out_h), side / out_s), 0, 1)
         )
         plug = state.objects[goal["object"]]
         grasp = np.asarray(plug.position, float) + [0.0, 0.0, goal["grip_height"]]

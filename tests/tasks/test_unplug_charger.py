@@ -64,9 +64,15 @@ def test_near_misses(worlds, client):
     lw.step(120)
     assert not t.success(capture(lw), g)
     assert not lw.breakables["charger/socket"].connected  # dropped back, it is not plugged in again
-    # Pulled 2.5 cm up: out.
+    # Pulled 2.5 cm up (the core's bottom 1.3 cm over the strip): out. The planner aims at 3 cm (plan_goal: a grasp on a reconstructed
+    # charger's hull lifts the real one by less), so it keeps pulling there, with more to gain.
     _lift(lw, 0.025)
-    assert t.success(capture(lw), g)
+    out = capture(lw)
+    plan_goal = t.plan_goal(g)
+    assert t.success(out, g) and not t.success(out, plan_goal)
+    assert t.progress(out, plan_goal) < 1.0 and t.progress(half, plan_goal) < t.progress(out, plan_goal)
+    _lift(lw, 0.025)  # the core's bottom 3.8 cm over the strip
+    assert t.success(capture(lw), plan_goal) and "out_height" not in g
     # Set down on the table beside the strip: still out.
     p.resetSimulation(physicsClientId=client)
     lw = load(worlds, 1, client)
