@@ -17,21 +17,21 @@ segment:
         cucumber:
         - 0.741
         - 0.1252
-        - 0.0195
+        - 0.0379
         basket:
         - 0.541
         - -0.02
-        - 0.0312
+        - 0.006
     board0.04_scan0.0:
       points:
         cucumber:
         - 0.741
         - 0.1252
-        - 0.0195
+        - 0.0379
         basket:
         - 0.4948
         - 0.1077
-        - 0.0312
+        - 0.006
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:
