@@ -17,21 +17,21 @@ segment:
         sponge:
         - 0.5462
         - -0.0824
-        - 0.0275
+        - 0.0138
         spill:
         - 0.568
         - 0.1427
-        - 0.0004
+        - 0.0003
     board0.04_scan0.0:
       points:
         sponge:
         - 0.5462
         - -0.0824
-        - 0.0275
+        - 0.0138
         spill:
         - 0.568
         - 0.1427
-        - 0.0004
+        - 0.0003
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

@@ -17,21 +17,21 @@ segment:
         sponge:
         - 0.4521
         - -0.042
-        - 0.0293
+        - 0.0146
         spill:
         - 0.7676
         - -0.0016
-        - 0.0004
+        - 0.0003
     board0.04_scan0.0:
       points:
         sponge:
         - 0.4521
         - -0.042
-        - 0.0293
+        - 0.0146
         spill:
         - 0.7676
         - -0.0016
-        - 0.0004
+        - 0.0003
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

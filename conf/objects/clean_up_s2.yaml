@@ -17,21 +17,21 @@ segment:
         sponge:
         - 0.589
         - -0.1298
-        - 0.0274
+        - 0.0137
         spill:
         - 0.7714
         - 0.0691
-        - 0.0004
+        - 0.0003
     board0.04_scan0.0:
       points:
         sponge:
         - 0.589
         - -0.1298
-        - 0.0274
+        - 0.0137
         spill:
         - 0.7714
         - 0.0691
-        - 0.0004
+        - 0.0003
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

@@ -17,21 +17,21 @@ segment:
         sponge:
         - 0.6495
         - 0.1368
-        - 0.0305
+        - 0.0153
         spill:
         - 0.5598
         - 0.0042
-        - 0.0004
+        - 0.0003
     board0.04_scan0.0:
       points:
         sponge:
         - 0.4353
         - -0.1096
-        - 0.0305
+        - 0.0153
         spill:
         - 0.5618
         - -0.0026
-        - 0.0004
+        - 0.0003
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

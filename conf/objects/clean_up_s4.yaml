@@ -17,21 +17,21 @@ segment:
         sponge:
         - 0.6977
         - -0.047
-        - 0.0257
+        - 0.0128
         spill:
         - 0.5283
         - 0.0921
-        - 0.0004
+        - 0.0003
     board0.04_scan0.0:
       points:
         sponge:
         - 0.6977
         - -0.047
-        - 0.0257
+        - 0.0128
         spill:
         - 0.5283
         - 0.0921
-        - 0.0004
+        - 0.0003
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

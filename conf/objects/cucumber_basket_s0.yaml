@@ -17,21 +17,21 @@ segment:
         cucumber:
         - 0.7487
         - -0.1208
-        - 0.0335
+        - 0.0172
         basket:
         - 0.5766
         - 0.0921
-        - 0.006
+        - 0.0275
     board0.04_scan0.0:
       points:
         cucumber:
         - 0.7487
         - -0.1208
-        - 0.0335
+        - 0.0172
         basket:
         - 0.5766
         - 0.0921
-        - 0.006
+        - 0.0275
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

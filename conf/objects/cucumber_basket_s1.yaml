@@ -17,21 +17,21 @@ segment:
         cucumber:
         - 0.741
         - 0.1252
-        - 0.0379
+        - 0.0195
         basket:
         - 0.541
         - -0.02
-        - 0.006
+        - 0.0312
     board0.04_scan0.0:
       points:
         cucumber:
         - 0.741
         - 0.1252
-        - 0.0379
+        - 0.0195
         basket:
         - 0.4948
         - 0.1077
-        - 0.006
+        - 0.0312
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

@@ -17,21 +17,21 @@ segment:
         cucumber:
         - 0.7213
         - 0.167
-        - 0.0333
+        - 0.0172
         basket:
         - 0.5665
         - -0.0363
-        - 0.006
+        - 0.0314
     board0.04_scan0.0:
       points:
         cucumber:
         - 0.7213
         - 0.167
-        - 0.0333
+        - 0.0172
         basket:
         - 0.5665
         - -0.0363
-        - 0.006
+        - 0.0314
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

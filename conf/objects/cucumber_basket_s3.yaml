@@ -17,21 +17,21 @@ segment:
         cucumber:
         - 0.736
         - 0.1672
-        - 0.0398
+        - 0.0204
         basket:
         - 0.5867
         - -0.0188
-        - 0.006
+        - 0.0284
     board0.04_scan0.0:
       points:
         cucumber:
         - 0.736
         - 0.1672
-        - 0.0398
+        - 0.0204
         basket:
         - 0.5867
         - -0.0188
-        - 0.006
+        - 0.0284
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

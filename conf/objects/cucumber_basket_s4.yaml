@@ -17,21 +17,21 @@ segment:
         cucumber:
         - 0.4627
         - 0.1496
-        - 0.032
+        - 0.0165
         basket:
         - 0.6404
         - -0.0193
-        - 0.006
+        - 0.0334
     board0.04_scan0.0:
       points:
         cucumber:
         - 0.4374
         - -0.1239
-        - 0.032
+        - 0.0165
         basket:
         - 0.6216
         - 0.0439
-        - 0.006
+        - 0.0334
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

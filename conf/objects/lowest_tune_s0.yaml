@@ -19,13 +19,13 @@ segment:
     board0.04_scan0.05:
       points:
         drum_stick:
-        - 0.7638
+        - 0.7634
         - -0.1116
-        - 0.0302
+        - 0.0156
         xylophone:
         - 0.6322
         - 0.152
-        - 0.03
+        - 0.015
       parts:
         xylophone_bar_0:
           point:
@@ -73,12 +73,12 @@ segment:
       points:
         drum_stick:
         - 0.4751
-        - 0.1357
-        - 0.0302
+        - 0.1353
+        - 0.0156
         xylophone:
         - 0.7227
         - -0.0257
-        - 0.03
+        - 0.015
       parts:
         xylophone_bar_0:
           point:

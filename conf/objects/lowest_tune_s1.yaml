@@ -19,13 +19,13 @@ segment:
     board0.04_scan0.05:
       points:
         drum_stick:
-        - 0.5168
-        - -0.1459
-        - 0.0311
+        - 0.5171
+        - -0.1464
+        - 0.0161
         xylophone:
         - 0.7363
         - 0.1276
-        - 0.03
+        - 0.015
       parts:
         xylophone_bar_0:
           point:
@@ -72,13 +72,13 @@ segment:
     board0.04_scan0.0:
       points:
         drum_stick:
-        - 0.4759
-        - -0.1466
-        - 0.0311
+        - 0.4764
+        - -0.1467
+        - 0.0161
         xylophone:
         - 0.721
         - 0.0432
-        - 0.03
+        - 0.015
       parts:
         xylophone_bar_0:
           point:

@@ -19,13 +19,13 @@ segment:
     board0.04_scan0.05:
       points:
         drum_stick:
-        - 0.738
+        - 0.7377
         - 0.1643
-        - 0.0301
+        - 0.0155
         xylophone:
         - 0.6473
         - -0.122
-        - 0.03
+        - 0.015
       parts:
         xylophone_bar_0:
           point:
@@ -72,13 +72,13 @@ segment:
     board0.04_scan0.0:
       points:
         drum_stick:
-        - 0.7704
-        - -0.1434
-        - 0.0301
+        - 0.7706
+        - -0.1431
+        - 0.0155
         xylophone:
         - 0.5133
         - 0.0285
-        - 0.03
+        - 0.015
       parts:
         xylophone_bar_0:
           point:

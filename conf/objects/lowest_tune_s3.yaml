@@ -19,13 +19,13 @@ segment:
     board0.04_scan0.05:
       points:
         drum_stick:
-        - 0.749
-        - 0.1707
-        - 0.0315
+        - 0.7486
+        - 0.171
+        - 0.0162
         xylophone:
         - 0.6497
         - -0.1094
-        - 0.03
+        - 0.015
       parts:
         xylophone_bar_0:
           point:
@@ -72,13 +72,13 @@ segment:
     board0.04_scan0.0:
       points:
         drum_stick:
-        - 0.4857
-        - 0.1716
-        - 0.0315
+        - 0.4856
+        - 0.1711
+        - 0.0162
         xylophone:
         - 0.6497
         - -0.1094
-        - 0.03
+        - 0.015
       parts:
         xylophone_bar_0:
           point:

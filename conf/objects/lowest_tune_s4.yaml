@@ -19,13 +19,13 @@ segment:
     board0.04_scan0.05:
       points:
         drum_stick:
-        - 0.5255
+        - 0.5251
         - -0.1534
-        - 0.0301
+        - 0.0155
         xylophone:
         - 0.6675
         - 0.0741
-        - 0.03
+        - 0.015
       parts:
         xylophone_bar_0:
           point:
@@ -60,13 +60,13 @@ segment:
     board0.04_scan0.0:
       points:
         drum_stick:
-        - 0.4824
-        - -0.1176
-        - 0.0301
+        - 0.482
+        - -0.1174
+        - 0.0155
         xylophone:
         - 0.6675
         - 0.0741
-        - 0.03
+        - 0.015
       parts:
         xylophone_bar_0:
           point:

@@ -16,22 +16,22 @@ segment:
       points:
         drum_stick:
         - 0.7097
-        - 0.0678
-        - 0.0302
+        - 0.0673
+        - 0.0156
         drum:
         - 0.4878
         - -0.0859
-        - 0.0937
+        - 0.0469
     board0.04_scan0.0:
       points:
         drum_stick:
         - 0.7097
-        - 0.0678
-        - 0.0302
+        - 0.0673
+        - 0.0156
         drum:
         - 0.4878
         - -0.0859
-        - 0.0937
+        - 0.0469
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

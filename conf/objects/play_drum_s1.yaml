@@ -15,23 +15,23 @@ segment:
     board0.04_scan0.05:
       points:
         drum_stick:
-        - 0.5284
-        - -0.0623
-        - 0.0311
+        - 0.528
+        - -0.0627
+        - 0.0161
         drum:
         - 0.7581
         - 0.0406
-        - 0.0912
+        - 0.0456
     board0.04_scan0.0:
       points:
         drum_stick:
-        - 0.4808
-        - -0.0448
-        - 0.0311
+        - 0.4813
+        - -0.0447
+        - 0.0161
         drum:
         - 0.6819
         - 0.1218
-        - 0.0912
+        - 0.0456
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

@@ -16,22 +16,22 @@ segment:
       points:
         drum_stick:
         - 0.5175
-        - -0.0409
-        - 0.0301
+        - -0.0405
+        - 0.0155
         drum:
         - 0.738
         - 0.0829
-        - 0.0998
+        - 0.0499
     board0.04_scan0.0:
       points:
         drum_stick:
-        - 0.7037
-        - 0.0828
-        - 0.0301
+        - 0.7038
+        - 0.0825
+        - 0.0155
         drum:
         - 0.4472
         - 0.0664
-        - 0.0998
+        - 0.0499
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

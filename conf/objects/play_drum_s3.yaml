@@ -15,23 +15,23 @@ segment:
     board0.04_scan0.05:
       points:
         drum_stick:
-        - 0.5275
+        - 0.527
         - -0.0699
-        - 0.0315
+        - 0.0162
         drum:
         - 0.7261
         - 0.1123
-        - 0.0889
+        - 0.0445
     board0.04_scan0.0:
       points:
         drum_stick:
-        - 0.6975
-        - 0.0874
-        - 0.0315
+        - 0.697
+        - 0.0872
+        - 0.0162
         drum:
         - 0.4608
         - 0.1618
-        - 0.0889
+        - 0.0445
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

@@ -15,23 +15,23 @@ segment:
     board0.04_scan0.05:
       points:
         drum_stick:
-        - 0.523
-        - -0.0468
-        - 0.0301
+        - 0.5226
+        - -0.047
+        - 0.0155
         drum:
         - 0.6922
         - 0.1399
-        - 0.0954
+        - 0.0477
     board0.04_scan0.0:
       points:
         drum_stick:
-        - 0.474
-        - -0.0651
-        - 0.0301
+        - 0.4743
+        - -0.0653
+        - 0.0155
         drum:
         - 0.6922
         - 0.1399
-        - 0.0954
+        - 0.0477
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

@@ -16,7 +16,7 @@ segment:
         keyboard:
         - 0.6347
         - 0.0209
-        - 0.018
+        - 0.0155
       joints:
         spacebar_joint:
         - 0.6243
@@ -27,7 +27,7 @@ segment:
         keyboard:
         - 0.5523
         - 0.0421
-        - 0.018
+        - 0.0155
       joints:
         spacebar_joint:
         - 0.5597

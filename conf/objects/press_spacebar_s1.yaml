@@ -16,7 +16,7 @@ segment:
         keyboard:
         - 0.6137
         - 0.0244
-        - 0.018
+        - 0.0155
       joints:
         spacebar_joint:
         - 0.6155
@@ -27,7 +27,7 @@ segment:
         keyboard:
         - 0.5721
         - 0.0175
-        - 0.018
+        - 0.0155
       joints:
         spacebar_joint:
         - 0.5711

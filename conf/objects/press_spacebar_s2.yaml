@@ -16,7 +16,7 @@ segment:
         keyboard:
         - 0.5865
         - 0.0345
-        - 0.018
+        - 0.0155
       joints:
         spacebar_joint:
         - 0.5982
@@ -27,7 +27,7 @@ segment:
         keyboard:
         - 0.5865
         - 0.0345
-        - 0.018
+        - 0.0155
       joints:
         spacebar_joint:
         - 0.5982

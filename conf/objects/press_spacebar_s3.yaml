@@ -16,7 +16,7 @@ segment:
         keyboard:
         - 0.5817
         - 0.0457
-        - 0.018
+        - 0.0155
       joints:
         spacebar_joint:
         - 0.5868
@@ -27,7 +27,7 @@ segment:
         keyboard:
         - 0.5817
         - 0.0457
-        - 0.018
+        - 0.0155
       joints:
         spacebar_joint:
         - 0.5868

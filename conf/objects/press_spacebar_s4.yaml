@@ -16,7 +16,7 @@ segment:
         keyboard:
         - 0.6191
         - 0.0592
-        - 0.018
+        - 0.0155
       joints:
         spacebar_joint:
         - 0.6052
@@ -27,7 +27,7 @@ segment:
         keyboard:
         - 0.6191
         - 0.0592
-        - 0.018
+        - 0.0155
       joints:
         spacebar_joint:
         - 0.6279

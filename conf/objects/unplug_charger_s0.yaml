@@ -17,21 +17,21 @@ segment:
         charger:
         - 0.6827
         - 0.0528
-        - 0.0593
+        - 0.0414
         power_strip:
         - 0.6004
         - 0.0694
-        - 0.035
+        - 0.018
     board0.04_scan0.0:
       points:
         charger:
         - 0.5839
         - 0.0247
-        - 0.0593
+        - 0.0414
         power_strip:
         - 0.5074
         - 0.0593
-        - 0.035
+        - 0.018
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

@@ -17,21 +17,21 @@ segment:
         charger:
         - 0.4911
         - 0.021
-        - 0.0587
+        - 0.0411
         power_strip:
         - 0.5774
         - 0.0243
-        - 0.035
+        - 0.018
     board0.04_scan0.0:
       points:
         charger:
         - 0.4504
         - 0.0299
-        - 0.0587
+        - 0.0411
         power_strip:
         - 0.5276
         - -0.0085
-        - 0.035
+        - 0.018
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

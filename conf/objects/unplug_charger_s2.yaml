@@ -17,21 +17,21 @@ segment:
         charger:
         - 0.6018
         - 0.0396
-        - 0.063
+        - 0.0432
         power_strip:
         - 0.6878
         - 0.0626
-        - 0.035
+        - 0.018
     board0.04_scan0.0:
       points:
         charger:
         - 0.6018
         - 0.0396
-        - 0.063
+        - 0.0432
         power_strip:
         - 0.6878
         - 0.0626
-        - 0.035
+        - 0.018
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

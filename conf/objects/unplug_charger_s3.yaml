@@ -17,21 +17,21 @@ segment:
         charger:
         - 0.6039
         - 0.0465
-        - 0.0637
+        - 0.0436
         power_strip:
         - 0.6303
         - 0.0471
-        - 0.035
+        - 0.018
     board0.04_scan0.0:
       points:
         charger:
         - 0.6039
         - 0.0465
-        - 0.0637
+        - 0.0436
         power_strip:
         - 0.6303
         - 0.0471
-        - 0.035
+        - 0.018
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

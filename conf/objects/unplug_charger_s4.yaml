@@ -17,21 +17,21 @@ segment:
         charger:
         - 0.4912
         - 0.0369
-        - 0.0593
+        - 0.0414
         power_strip:
         - 0.5715
         - 0.0531
-        - 0.035
+        - 0.018
     board0.04_scan0.0:
       points:
         charger:
         - 0.4912
         - 0.0369
-        - 0.0593
+        - 0.0414
         power_strip:
         - 0.5715
         - 0.0531
-        - 0.035
+        - 0.018
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

@@ -17,21 +17,21 @@ segment:
         cup:
         - 0.4922
         - 0.0233
-        - 0.089
+        - 0.045
         plant_pot:
         - 0.69
         - 0.0339
-        - 0.0804
+        - 0.0407
     board0.04_scan0.0:
       points:
         cup:
         - 0.7091
         - 0.0362
-        - 0.089
+        - 0.045
         plant_pot:
         - 0.4341
         - -0.0672
-        - 0.0804
+        - 0.0407
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

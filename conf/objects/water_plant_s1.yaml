@@ -17,21 +17,21 @@ segment:
         cup:
         - 0.7416
         - 0.1209
-        - 0.0935
+        - 0.0473
         plant_pot:
         - 0.669
         - -0.0166
-        - 0.0807
+        - 0.0409
     board0.04_scan0.0:
       points:
         cup:
         - 0.3995
         - 0.1243
-        - 0.0935
+        - 0.0473
         plant_pot:
         - 0.669
         - -0.0166
-        - 0.0807
+        - 0.0409
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

@@ -17,21 +17,21 @@ segment:
         cup:
         - 0.5323
         - -0.133
-        - 0.0888
+        - 0.0449
         plant_pot:
         - 0.5683
         - 0.0959
-        - 0.0771
+        - 0.039
     board0.04_scan0.0:
       points:
         cup:
         - 0.4055
         - 0.159
-        - 0.0888
+        - 0.0449
         plant_pot:
         - 0.5683
         - 0.0959
-        - 0.0771
+        - 0.039
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

@@ -17,21 +17,21 @@ segment:
         cup:
         - 0.6981
         - 0.0049
-        - 0.095
+        - 0.048
         plant_pot:
         - 0.5334
         - -0.012
-        - 0.0763
+        - 0.0387
     board0.04_scan0.0:
       points:
         cup:
         - 0.6981
         - 0.0049
-        - 0.095
+        - 0.048
         plant_pot:
         - 0.5334
         - -0.012
-        - 0.0763
+        - 0.0387
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

@@ -17,21 +17,21 @@ segment:
         cup:
         - 0.6348
         - 0.0149
-        - 0.0885
+        - 0.0447
         plant_pot:
         - 0.7174
         - -0.1253
-        - 0.09
+        - 0.0455
     board0.04_scan0.0:
       points:
         cup:
         - 0.6348
         - 0.0149
-        - 0.0885
+        - 0.0447
         plant_pot:
         - 0.7174
         - -0.1253
-        - 0.09
+        - 0.0455
   points: ${segment.layouts[${segment.layout}].points}
 twin:
   build:

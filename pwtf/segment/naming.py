@@ -247,53 +247,6 @@ def oracle_points(world_json) -> dict[str, list[float]]:
     return out
 
 
-def _highest_hit(mesh, x: float, y: float) -> float | None:
-    """Height of the highest point where the vertical line through (x, y) meets ``mesh``'s
-    triangles (its own frame), None when it misses them all."""
-    tri = np.asarray(mesh.triangles, float)
-    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
-    v0, v1 = b[:, :2] - a[:, :2], c[:, :2] - a[:, :2]
-    v2 = np.array([x, y]) - a[:, :2]
-    den = v0[:, 0] * v1[:, 1] - v1[:, 0] * v0[:, 1]
-    ok = np.abs(den) > 1e-15
-    den = np.where(ok, den, 1.0)
-    u = (v2[:, 0] * v1[:, 1] - v1[:, 0] * v2[:, 1]) / den
-    v = (v0[:, 0] * v2[:, 1] - v2[:, 0] * v0[:, 1]) / den
-    hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1)
-    if not hit.any():
-        return None
-    z = a[:, 2] + u * (b[:, 2] - a[:, 2]) + v * (c[:, 2] - a[:, 2])
-    return float(z[hit].max())
-
-
-def top_points(world_json) -> dict[str, list[float]]:
-    """ORACLE (reads ground truth; the authoring tool of the synthetic scenes' clicks): name -> the
-    point a user clicking the object in a picture from above would give, the highest point of its
-    true surface over the centre of its bounding box (:func:`oracle_points` where that vertical
-    misses it: a ring, a hollow). The bounding box's centre of a solid lies inside it, nearer to
-    whatever it stands on than to its own top: a charger's, 2 cm down in its brick, is nearest the
-    power strip's top around it, and the split of the two touching objects
-    (:func:`pwtf.segment.proposals.split_candidate`) then gave the charger the strip's end."""
-    import pybullet as p
-    import trimesh
-
-    from pwtf import schemas
-
-    world = schemas.load(world_json, schemas.World)
-    out = oracle_points(world_json)
-    for o in world.objects:
-        if o.name not in out or not o.mesh:
-            continue
-        mesh = trimesh.load(Path(world_json).parent / o.mesh, force="mesh")
-        centre = mesh.bounds.mean(0)
-        top = _highest_hit(mesh, float(centre[0]), float(centre[1]))
-        if top is None:
-            continue
-        R = np.array(p.getMatrixFromQuaternion(o.pose.quaternion)).reshape(3, 3)
-        out[o.name] = (np.asarray(o.pose.position) + R @ [centre[0], centre[1], top]).tolist()
-    return out
-
-
 def naming_critic(critic_cfg: dict | None):
     """The critic that names objects, from ``SegmentConfig.critic`` (None or empty: none).
 

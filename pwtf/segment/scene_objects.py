@@ -14,9 +14,8 @@ names the candidate nearest to it whenever the naming critic declines (the defau
 critic always does; an ``openai`` VLM picks from numbered crops instead).
 
 For the synthetic scenes the clicks were written once by this authoring tool from each scene's
-generated layout (the highest point of each object's surface over its bounding box's centre,
-:func:`pwtf.segment.naming.top_points`, where a user clicking a picture from above would click):
-they stand in for a user clicking on the object, and they are plain config, so the stages still read no ground truth. A user's own
+generated layout (the centre of each object's bounding box): they stand in for a user clicking
+on the object, and they are plain config, so the stages still read no ground truth. A user's own
 capture writes the same keys by hand (or ``segment.pixels``: a click in a keyframe).
 
 **One set of clicks per layout.** A synthetic layout depends on the chessboard the scan films
@@ -168,14 +167,14 @@ def layout_boards(conf_dir: Path, scene: dict) -> dict[str, float]:
 
 def layout_clicks(task: str, seed: int, distractors: int = 0, board_square_m: float = 0.04) -> dict:
     """{'points': name -> click, 'joints': joint -> click} of one generated layout (temp folder)."""
-    from pwtf.segment.naming import top_points
+    from pwtf.segment.naming import oracle_points
     from pwtf.synth.scene import SceneConfig, generate_world
 
     movable, targets, _ = TASK_OBJECTS[task]
     cfg = SceneConfig(task=task, seed=seed, distractors=distractors, board_square_m=float(board_square_m))
     with tempfile.TemporaryDirectory() as td:
         generate_world(cfg, Path(td))
-        points = top_points(Path(td) / "world.json")
+        points = oracle_points(Path(td) / "world.json")
         joints = _joint_clicks(task, Path(td) / "world.json")
         parts = part_specs(task, Path(td) / "world.json")
     out: dict = {"points": {n: [round(float(x), 4) for x in points[n]] for n in movable + targets}}

@@ -126,26 +126,6 @@ def test_clicks_lie_on_their_objects_in_every_profiles_world(tmp_path, scene):
     assert not misses, "\n".join(misses)
 
 
-def test_a_click_is_on_the_objects_top_as_a_user_clicks_a_picture_from_above(tmp_path):
-    """A click is the object's highest surface point over its bounding box's centre, not that
-    centre: a charger's centre, 2 cm down inside its brick, lay nearest the power strip's top, and
-    splitting the two touching objects gave the charger the strip's end (unplug_charger_s1's
-    default twin: charger F 0.32, centroid 26.5 mm off; clicked on top: 0.87, 4 mm)."""
-    from pwtf.segment.naming import _highest_hit, top_points
-
-    box = trimesh.creation.box((0.04, 0.03, 0.02))
-    assert _highest_hit(box, 0.0, 0.0) == pytest.approx(0.01)
-    assert _highest_hit(box, 0.05, 0.0) is None
-    cfg = compose("unplug_charger_s1", "default")
-    world = _scan_world(cfg, tmp_path)
-    boxes = _boxes(world, tmp_path)
-    clicks = top_points(tmp_path / "world.json")
-    seg = stage_params(cfg, "segment")["segment"]
-    for name in ("charger", "power_strip"):
-        assert clicks[name][2] == pytest.approx(boxes[name][1][2], abs=0.002), name  # on its top
-        assert seg["points"][name] == pytest.approx([round(x, 4) for x in clicks[name]], abs=1e-4)
-
-
 @pytest.mark.slow
 def test_clicks_lie_on_their_objects_in_every_scene_and_profile(tmp_path):
     """All synthetic scenes x all profiles, spacebar joint clicks too (~80 layouts, minutes)."""
