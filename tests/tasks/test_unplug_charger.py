@@ -64,8 +64,9 @@ def test_near_misses(worlds, client):
     lw.step(120)
     assert not t.success(capture(lw), g)
     assert not lw.breakables["charger/socket"].connected  # dropped back, it is not plugged in again
-    # Pulled 2.5 cm up (the core's bottom 1.3 cm over the strip): out. The planner aims at 3 cm (plan_goal: a grasp on a reconstructed
-    # charger's hull lifts the real one by less), so it keeps pulling there, with more to gain.
+    # Pulled 2.5 cm up (the core's bottom 1.3 cm over the strip): out. The planner aims at 3 cm
+    # (plan_goal: a grasp on a reconstructed charger's hull lifts the real one by less), so it
+    # keeps pulling there, with more to gain.
     _lift(lw, 0.025)
     out = capture(lw)
     plan_goal = t.plan_goal(g)
