@@ -79,6 +79,8 @@ SET_DOWN_MARGIN = (0.01, 0.01, math.radians(5.0))
 """How far inside the success tolerances (side, along, heading: m, m, rad) a let-go shoe must lie
 for :data:`SET_DOWN_W`: let go at their edge (side 0.061 m against 0.06) it counted in the twin
 and not in the ground-truth world."""
+GRIP_HEIGHT = 0.027
+"""Height (m) over the sole the fingers close at: mid-upper (the shoe is 4.5 cm tall)."""
 REST_TOL = 0.01
 """Height difference (m) between the pair's shoes under which both rest on the table."""
 TURN_STEP, MOVE_STEP = 0.2, 0.1
@@ -148,8 +150,13 @@ def _hand(state: SceneState) -> tuple[float, float, float | None]:
     return yaw, tilt, (float(joints[6]) if len(joints) >= 7 else None)
 
 
-def _grasp_point(state: SceneState, name: str) -> np.ndarray:
-    return np.asarray(state.objects[name].position, float) + [0.0, 0.0, 0.027]
+def _grasp_point(state: SceneState, goal: dict, name: str) -> np.ndarray:
+    """Where the fingers close on shoe ``name``: :data:`GRIP_HEIGHT` over its sole, read from its
+    frame's start height (:func:`pwtf.tasks.more_common.frame_height`)."""
+    from pwtf.tasks.more_common import frame_height
+
+    lift = GRIP_HEIGHT - frame_height(goal, name)
+    return np.asarray(state.objects[name].position, float) + [0.0, 0.0, lift]
 
 
 def _turns(turn: float) -> tuple[float, float]:
@@ -222,7 +229,7 @@ def _plan(state: SceneState, goal: dict, k: int) -> _Plan:
     ee = np.asarray(state.robot.ee_position, float) if state.robot is not None else None
     movers = ((pair["left"], pair["right"], -1.0), (pair["right"], pair["left"], 1.0))
     for keep, mover, sign in movers:
-        if holding(state, mover, _grasp_point(state, mover)):
+        if holding(state, mover, _grasp_point(state, goal, mover)):
             turn = yaw_of(state.objects[keep].quaternion) - yaw_of(state.objects[mover].quaternion)
             ways = sorted(_turns(turn), key=lambda t: (_wrist_over(None if q7 is None else q7 - t), abs(t)))
             return _Plan(mover, keep, _target(state, keep, sign), True, ways[0], 0.0)
@@ -233,7 +240,7 @@ def _plan(state: SceneState, goal: dict, k: int) -> _Plan:
         axis = yaw_of(m.quaternion)
         turn = yaw_of(state.objects[keep].quaternion) - axis
         move = float(np.hypot(*(np.asarray(m.position[:2]) - target[:2])))
-        reach = 0.0 if ee is None else float(np.linalg.norm(ee - _grasp_point(state, mover)))
+        reach = 0.0 if ee is None else float(np.linalg.norm(ee - _grasp_point(state, goal, mover)))
         blocked = _blocked(state, goal, target, yaw_of(state.objects[keep].quaternion), mover, (mover, keep))
         for grasp_yaw in (axis, axis + math.pi):
             g = math.remainder(grasp_yaw - yaw, 2 * math.pi)
@@ -330,6 +337,17 @@ class PairShoes(Task):
         goal = {"type": "pair_up", "pairs": pairs}
         return Layout([s.obj for s in shoes] + [d.obj for d in extra], [], goal)
 
+    def bind(self, goal: dict, start: SceneState) -> dict:
+        """The shoes' frame heights at the start: the grasp point is given from the sole (see
+        :func:`pwtf.tasks.more_common.bind_frame_heights`). A reconstructed shoe's frame sits at its
+        centre of mass, 22 mm up on pair_shoes_s2's default twin: read from there the grasp point
+        sat at 49 mm, over the 45 mm upper's top edge, where the fingers' pinch held in the twin and
+        slipped off in the world (full 0/8 in the default table, gt_twin 10/10)."""
+        from pwtf.tasks.more_common import bind_frame_heights
+
+        names = [pair[side] for pair in goal["pairs"] for side in ("left", "right")]
+        return bind_frame_heights(goal, start, names)
+
     @staticmethod
     def paired(state: SceneState, pair: dict) -> bool:
         # Paired means put down: a shoe still in the hand (the suite's twins "paired" a shoe held
@@ -373,7 +391,7 @@ class PairShoes(Task):
         if not plan.held and _resting(state, pair) and _in_place(state, pair, SET_DOWN_MARGIN):
             return True, SET_DOWN_W  # let go of in its place: only the hand is left to come clear
         if not plan.held:
-            cost = _approach_cost(state, _grasp_point(state, plan.mover), plan.grasp_turn, tilt)
+            cost = _approach_cost(state, _grasp_point(state, goal, plan.mover), plan.grasp_turn, tilt)
             return False, staged(False, 1.0 - cost / APPROACH_NORM, 0.0)
         cost = _carry_cost(m.position, plan.target, plan.turn, tilt)
         return True, staged(True, 0.0, 1.0 - cost / CARRY_NORM)
@@ -446,7 +464,7 @@ class PairShoes(Task):
         def carry(mover, target, yaw_goal):
             (mx, my, mz), myaw = pz[mover]
             g0, g1 = carry_yaws(myaw, yaw_goal, world)
-            gz = mz + 0.027
+            gz = mz + GRIP_HEIGHT
             tx, ty = target[0], target[1]
             go((mx, my, gz + 0.12), g0)
             go((mx, my, gz), g0, speed=0.06)

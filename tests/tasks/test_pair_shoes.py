@@ -374,3 +374,36 @@ def test_two_carries_get_one_and_a_half_budgets():
     assert step_budget(get_task("pair_shoes"), 30) == 45
     assert step_budget(get_task("pair_shoes"), 8) == 12
     assert all(step_budget(get_task(n), 30) == 30 for n in known_tasks() if n != "pair_shoes")
+
+
+def test_bound_goal_grasps_a_twins_shoe_at_mid_upper():
+    """A reconstructed shoe's frame sits at its centre of mass (22 mm up on pair_shoes_s2's
+    default twin). Read from there, the unbound grasp point (27 mm over the frame) is over the
+    45 mm upper's top, where the default table's full method closed its fingers (0/8); bound to
+    the twin's start (Task.bind) the open hand over the mover at the shoe's true mid-upper scores
+    as in the world, and the one 21 mm higher scores less."""
+    from more_helpers import reframe
+
+    from pwtf.tasks.pair_shoes import _plan
+
+    t, g = get_task(TASK), _shoe_goal()
+    shoes = {"shoe_0_left": (0.45, -0.15, 0.001, 0.0), "shoe_0_right": (0.74, 0.14, 0.001, 0.0), **FAR}
+    com = 0.021
+
+    def twin(state):
+        for name in shoes:
+            state = reframe(state, name, [0.0, 0.0, com])
+        return state
+
+    start = _hand_state(shoes, None, 0.0, 0.0)
+    world_bound, twin_bound = t.bind(g, start), t.bind(g, twin(start))
+    plan = _plan(start, world_bound, 0)
+    x, y, _, _ = shoes[plan.mover]
+
+    def over_mover(z):
+        return _hand_state(shoes, None, plan.grasp_turn, -plan.grasp_turn, ee=[x, y, z])
+
+    mid, top = over_mover(0.028), over_mover(0.028 + com)
+    assert t.progress(twin(mid), twin_bound) == pytest.approx(t.progress(mid, world_bound), abs=1e-9)
+    assert t.progress(twin(mid), twin_bound) > t.progress(twin(top), twin_bound)
+    assert t.progress(twin(top), g) > t.progress(twin(mid), g)  # unbound: the top edge wins
