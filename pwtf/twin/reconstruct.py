@@ -279,6 +279,14 @@ class TwinBuildConfig:
     beyond the stander's footprint as well (:func:`solid_from_surface` ``seat_margin``): a TSDF
     rounds the concave corner where they meet into a fillet about one of its voxels wide, which
     the stander's hulls would start inside."""
+    skirt_height_m: float = 0.006
+    """Columns of an object's solid no taller than this over its floor, outside its tall part and
+    within ``skirt_reach_m`` of it, are the TSDF's fillet at the table, not the object, and are
+    trimmed (:func:`trim_skirt`; 0: off). Lowest real parts of the benchmark's movable objects: a
+    shoe's toe, 12 mm of sole; a drum stick's handle end, about 9 mm."""
+    skirt_reach_m: float = 0.008
+    """How far beyond an object's tall columns the trimmed skirt reaches: a fillet about one TSDF
+    voxel (4 mm at the default profile) beyond the wall, and the sloped part above it."""
     views: GtTwinConfig = field(default_factory=GtTwinConfig)
     """Standard views (front/left/right/top) placement, shared with the ground-truth twin."""
 
@@ -287,6 +295,8 @@ class TwinBuildConfig:
             raise ValueError("twin voxel_m and density must be positive")
         if self.robot_crop_radius_m < 0 or self.robot_crop_min_height_m >= self.robot_crop_max_height_m:
             raise ValueError("twin robot_crop: needs radius >= 0 and min_height < max_height")
+        if self.skirt_height_m < 0 or self.skirt_reach_m < 0:
+            raise ValueError("twin skirt_height_m and skirt_reach_m must be >= 0")
         if self.static_collision_faces < 0:
             raise ValueError(f"static_collision_faces must be >= 0, not {self.static_collision_faces}")
         if self.static_collision not in ("mesh", "hulls"):
@@ -410,8 +420,10 @@ def solid_from_surface(
     floor: float = 0.0,
     fill: list | tuple = (),
     seat_margin: float = 0.0,
+    skirt: tuple[float, float] = (0.0, 0.0),
 ) -> Solid:
     """The solid under ``surface`` down to the table plane, by vertical ray parity (see module doc);
+    ``skirt``: (height, reach) for :func:`trim_skirt` (height 0: off).
     ``floor`` > 0: down to that height over the plane instead (what the object stands on).
     ``fill``: (points (N,3) table frame, height) pairs: the columns under the points' footprint
     (convex hull in the plane) are solid up to that height and empty above it (the seat of an
@@ -448,7 +460,35 @@ def solid_from_surface(
     if n > 1:
         occ = lab == (np.bincount(lab.ravel())[1:].argmax() + 1)
     occ = ndimage.binary_fill_holes(occ)
+    if skirt[0] > 0:
+        occ = trim_skirt(occ, voxel, *skirt)
     return Solid(occ, lo, voxel, T, solid_mesh(occ, lo, voxel, T, smooth))
+
+
+def trim_skirt(occ: np.ndarray, voxel: float, height: float, reach: float) -> np.ndarray:
+    """``occ`` (x, y, z voxels, z up from the floor) without its skirt: the columns no taller than
+    ``height`` outside the footprint of the object's tall columns (at least twice that, holes in
+    the footprint filled: a basket's floor stays) and within ``reach`` of it. A TSDF rounds the
+    concave corner where an object meets the table into a fillet that the solid fills down to the
+    table: on clean_up_s0's default twin the sponge's bottom 3 mm was 11 mm longer and 8 mm wider
+    than its middle (which matched the true box), and the convex hull a trapezoid the closing
+    fingers squeezed the sponge up and out of. An object no taller than ``height`` anywhere keeps
+    everything."""
+    filled = np.maximum.accumulate(occ[:, :, ::-1], axis=2)[:, :, ::-1]  # below a voxel, to the floor
+    top = filled.sum(axis=2) * voxel  # column top over the floor (0: empty)
+    tall = ndimage.binary_fill_holes(top >= 2.0 * height)
+    if not tall.any():
+        return occ
+    near = ndimage.distance_transform_edt(~tall) * voxel <= reach
+    skirt = (top > 0) & (top <= height) & ~tall & near
+    if not skirt.any():
+        return occ
+    out = occ.copy()
+    out[skirt] = False
+    lab, n = ndimage.label(out)
+    if n > 1:  # what the trim cut off (a thin part joined only by its skirt) goes too
+        out = lab == (np.bincount(lab.ravel())[1:].argmax() + 1)
+    return out
 
 
 def _footprint(pts: np.ndarray, grow: float = 0.0):
@@ -605,11 +645,70 @@ def decompose(mesh_obj: Path, out_obj: Path, cfg: ReconstructConfig) -> tuple[st
         if not out_obj.is_file() or out_obj.stat().st_size == 0:
             hulls = [mesh.convex_hull]
         else:
-            return "vhacd", sum(1 for line in out_obj.read_text().splitlines() if line.startswith("o "))
+            hulls = fit_hulls(obj_hulls(out_obj), np.asarray(mesh.vertices), cfg.voxel_m)
     else:
         hulls = [mesh.convex_hull]
     write_hulls(out_obj, hulls)
     return method, len(hulls)
+
+
+HULL_MAX_VERTICES = 64
+"""Vertices a fitted hull keeps at most (:func:`fit_hulls`), as many as V-HACD's own."""
+
+
+def fit_hulls(hulls: list[np.ndarray], vertices: np.ndarray, margin: float) -> list[trimesh.Trimesh]:
+    """Each of V-HACD's ``hulls`` (vertex arrays) replaced by the convex hull of the mesh
+    ``vertices`` inside it (grown by ``margin``), at most :data:`HULL_MAX_VERTICES` of them, picked
+    farthest-first so the hull approaches the mesh from inside. V-HACD hulls its own voxels, so
+    they stand proud of the mesh: on clean_up_s0's default twin the sponge's one hull was 1.2 mm
+    longer a side than its closed mesh and 1.2 mm wider, and the open fingers (8 cm apart across a
+    5.4 cm sponge) closed on a hull 6.5 cm wide. A hull with fewer than four mesh vertices inside,
+    or flat, is kept as it is."""
+    out = []
+    for h in hulls:
+        inside = vertices[inside_hulls(vertices, [h], margin)]
+        fitted = _farthest_hull(inside, HULL_MAX_VERTICES) if len(inside) >= 4 else None
+        out.append(fitted if fitted is not None else trimesh.convex.convex_hull(h))
+    return out
+
+
+def _farthest_hull(points: np.ndarray, max_vertices: int) -> trimesh.Trimesh | None:
+    """The convex hull of at most ``max_vertices`` of ``points``: from the hull's vertices, the one
+    farthest outside the hull of those picked so far, each in turn; None if ``points`` are flat."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        full = ConvexHull(points)
+    except (QhullError, ValueError):
+        return None
+    cand = points[full.vertices]
+    if len(cand) > max_vertices:
+        centre = cand.mean(0)
+        picked = list(np.argsort(-np.linalg.norm(cand - centre, axis=1))[:1])
+        # Seed with a tetrahedron: the farthest from the first, from that line, from that plane.
+        d = np.linalg.norm(cand - cand[picked[0]], axis=1)
+        picked.append(int(d.argmax()))
+        a, b = cand[picked[0]], cand[picked[1]]
+        u = (b - a) / max(np.linalg.norm(b - a), 1e-12)
+        off = (cand - a) - np.outer((cand - a) @ u, u)
+        picked.append(int(np.linalg.norm(off, axis=1).argmax()))
+        n = np.cross(b - a, cand[picked[2]] - a)
+        picked.append(int(np.abs((cand - a) @ n).argmax()))
+        while len(picked) < max_vertices:
+            try:
+                eq = ConvexHull(cand[picked]).equations
+            except (QhullError, ValueError):
+                break
+            outside = (cand @ eq[:, :3].T + eq[:, 3]).max(1)
+            k = int(outside.argmax())
+            if outside[k] <= 1e-6:
+                break
+            picked.append(k)
+        cand = cand[sorted(set(picked))]
+    try:
+        return trimesh.convex.convex_hull(cand)
+    except (QhullError, ValueError):
+        return None
 
 
 def write_hulls(path: Path, hulls: list[trimesh.Trimesh]) -> None:
@@ -1272,7 +1371,14 @@ def build_twin(
             (seg.object_mesh(j).vertices, f) for j, (f, lab) in enumerate(supports) if lab == k + 1 and f > 0
         ]
         solid = solid_from_surface(
-            surface, seg.plane, cfg.voxel_m, cfg.smooth_iterations, supports[k][0], fill, cfg.seat_margin
+            surface,
+            seg.plane,
+            cfg.voxel_m,
+            cfg.smooth_iterations,
+            supports[k][0],
+            fill,
+            cfg.seat_margin,
+            (cfg.skirt_height_m, cfg.skirt_reach_m),
         )
         if solid.volume <= 0 or len(solid.mesh.faces) == 0:
             raise StageError(

@@ -91,3 +91,81 @@ def test_a_solid_standing_on_another_object_starts_at_its_top(on_strip):
         filled = R.solid_from_surface(strip_surface, plane, 0.002, 0, 0.0, [(surface.vertices, floor)])
         assert filled.volume == pytest.approx(strip_volume, rel=0.04)
         assert R.solid_from_surface(strip_surface, plane, 0.002, smooth=0).volume < 0.96 * strip_volume
+
+
+def _filleted_box_shell(size, fillet: float, step: float = 0.001):
+    """(the true box, a height field of it whose surface slopes from ``fillet`` up its walls down
+    to the table ``fillet`` out from them, the table cut away): the skirt a TSDF leaves in the
+    concave corner where an object meets the table, on an open shell as the segmentation cuts it."""
+    sx, sy, sz = size
+    centre = np.array([0.6, -0.1])
+    xs = np.arange(-sx / 2 - 2 * fillet, sx / 2 + 2 * fillet + 1e-9, step)
+    ys = np.arange(-sy / 2 - 2 * fillet, sy / 2 + 2 * fillet + 1e-9, step)
+    gx, gy = np.meshgrid(xs, ys)
+    out = np.maximum(np.abs(gx) - sx / 2, np.abs(gy) - sy / 2)  # > 0 outside the box
+    z = np.where(out <= 0, sz, np.clip(fillet - out, 0.0, None))
+    ny, nx = gx.shape
+    verts = np.stack([gx.ravel() + centre[0], gy.ravel() + centre[1], z.ravel()], 1)
+    i, j = np.meshgrid(np.arange(ny - 1), np.arange(nx - 1), indexing="ij")
+    a = (i * nx + j).ravel()
+    faces = np.concatenate([np.stack([a, a + 1, a + nx + 1], 1), np.stack([a, a + nx + 1, a + nx], 1)])
+    shell = trimesh.Trimesh(verts, faces, process=False)
+    shell.update_faces(shell.triangles_center[:, 2] > 1e-4)  # the table is not the object's
+    shell.remove_unreferenced_vertices()
+    true = trimesh.creation.box(size)
+    true.apply_translation([centre[0], centre[1], sz / 2])
+    return true, shell
+
+
+def test_the_tsdf_skirt_at_the_table_is_trimmed():
+    """A sponge-sized box whose surface flares 5 mm out at the table (the fillet a TSDF rounds into
+    the concave corner; clean_up_s0's default twin: its sponge's bottom 3 mm was 11 mm longer and
+    8 mm wider than its middle). Untrimmed, the solid's footprint is the skirt's; trimmed
+    (twin.build.skirt_height_m), the box's, within a voxel and the smoothing."""
+    true, shell = _filleted_box_shell([0.09, 0.055, 0.028], 0.005)
+    plane = Plane(np.array([0.0, 0.0, 1.0]), 0.0)
+    raw = R.solid_from_surface(shell, plane, 0.002, smooth=5)
+    trimmed = R.solid_from_surface(shell, plane, 0.002, smooth=5, skirt=(0.006, 0.008))
+
+    def footprint(solid):
+        lo, hi = solid.mesh.bounds
+        return hi[:2] - lo[:2]
+
+    print("\nfootprint raw", footprint(raw), "trimmed", footprint(trimmed), "true", true.extents[:2])
+    assert np.all(footprint(raw) > true.extents[:2] + 0.006)
+    assert np.all(np.abs(footprint(trimmed) - true.extents[:2]) < 0.004)
+    assert trimmed.volume == pytest.approx(true.volume, rel=0.06)
+    assert trimmed.mesh.bounds[1][2] == pytest.approx(raw.mesh.bounds[1][2], abs=1e-6)
+
+
+def test_the_trim_keeps_a_basket_floor_and_a_low_object():
+    """The trim takes only columns outside the tall part's footprint: a basket's floor (2 voxels,
+    inside its walls) stays, and an object nowhere taller than twice the skirt (a 4 mm slab) is
+    left as it is."""
+    occ = np.zeros((30, 20, 12), bool)
+    occ[2:28, 2:18, :2] = True  # floor
+    occ[2:28, 2:4, :] = occ[2:28, 16:18, :] = True  # walls
+    occ[2:4, 2:18, :] = occ[26:28, 2:18, :] = True
+    skirt = occ.copy()
+    skirt[0:30, 0:2, 0] = True  # a one-voxel skirt outside one wall
+    out = R.trim_skirt(skirt, 0.002, 0.006, 0.008)
+    assert np.array_equal(out, occ)
+    slab = np.zeros((20, 20, 4), bool)
+    slab[2:18, 2:18, :2] = True
+    assert np.array_equal(R.trim_skirt(slab, 0.002, 0.006, 0.008), slab)
+
+
+def test_fitted_hulls_sit_on_the_mesh():
+    """V-HACD hulls its own voxels and stands proud of the mesh (the sponge's hull 1.2 mm a side);
+    each fitted hull is the convex hull of the mesh vertices inside it, at most
+    HULL_MAX_VERTICES of them, so it lies inside the proud one and close to the
+    mesh's own hull (a sphere's: 2 mm)."""
+    mesh = trimesh.creation.icosphere(subdivisions=4, radius=0.03)  # 2562 vertices
+    proud = trimesh.creation.icosphere(subdivisions=1, radius=0.033).vertices
+    (fitted,) = R.fit_hulls([proud], np.asarray(mesh.vertices), 0.002)
+    assert len(fitted.vertices) <= R.HULL_MAX_VERTICES
+    assert np.linalg.norm(fitted.vertices, axis=1).max() <= 0.03 + 1e-9
+    # Farthest-first from inside: even a sphere (the worst shape for 64 vertices) within 2 mm.
+    probe = trimesh.creation.icosphere(subdivisions=3, radius=1.0).vertices
+    reach = (probe @ fitted.vertices.T).max(axis=1)
+    assert reach.min() > 0.028
