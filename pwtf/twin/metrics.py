@@ -131,8 +131,14 @@ def object_meshes(twin_json) -> dict[str, dict]:
                     parts.append(m)
             if parts:
                 closed = trimesh.util.concatenate([closed, *parts])
+        hulls = []
+        if o.movable and (d / "collision.obj").is_file():
+            from pwtf.twin.reconstruct import obj_hulls
+
+            hulls = [h + com for h in obj_hulls(d / "collision.obj")]
         out[o.name] = {
             "closed": closed,
+            "hulls": hulls,
             "surface": surface,
             "com": com,
             "volume_m3": st.get("volume_m3"),
@@ -203,8 +209,40 @@ def twin_object_metrics(
         if m["extent_m"] > 0.04:
             inter, union = int((occ_gt & occ_pred).sum()), int((occ_gt | occ_pred).sum())
             m["volume_iou"] = inter / max(union, 1)
+        if ob["hulls"]:
+            m.update(collision_excess(ob["hulls"], gt, voxel))
         out[name] = m
     return out
+
+
+def collision_excess(hulls: list[np.ndarray], gt: trimesh.Trimesh, voxel: float, count: int = 4000) -> dict:
+    """GROUND TRUTH: how far a movable object's collision hulls (vertex arrays, table frame) stand
+    proud of the true object: over points sampled on the hulls' surfaces, the 95th percentile and
+    the mean of their distance to the true surface where they lie outside the true solid (0
+    inside), mm. What the fingers meet first: a hull 6 mm proud a side of a sponge 5.4 cm wide
+    leaves the open hand (8 cm) 7 mm to spare where the true sponge leaves 13."""
+    import open3d as o3d
+    import open3d.core as o3c
+
+    meshes = [trimesh.convex.convex_hull(h) for h in hulls if len(h) >= 4]
+    if not meshes:
+        return {}
+    areas = np.array([mh.area for mh in meshes])
+    counts = np.maximum(1, np.round(count * areas / areas.sum()).astype(int))
+    pts = np.concatenate(
+        [trimesh.sample.sample_surface(mh, int(n), seed=0)[0] for mh, n in zip(meshes, counts)]
+    )
+    occ, _, _ = true_solid(gt, pts, voxel)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3c.Tensor(np.asarray(gt.vertices, np.float32)), o3c.Tensor(np.asarray(gt.faces, np.uint32))
+    )
+    dist = scene.compute_distance(o3c.Tensor(pts.astype(np.float32))).numpy()
+    proud = np.where(occ, 0.0, dist) * 1000
+    return {
+        "collision_excess_p95_mm": float(np.percentile(proud, 95)),
+        "collision_excess_mean_mm": float(proud.mean()),
+    }
 
 
 def settle_displacements(twin_json) -> dict:

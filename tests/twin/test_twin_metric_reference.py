@@ -126,3 +126,19 @@ def test_an_unknown_reference_is_refused(worlds):
 
     with pytest.raises(StageError, match="unknown metric reference"):
         true_reference(worlds["play_drum"], "drum_stick", "hull")
+
+
+def test_collision_excess_reads_how_far_a_hull_stands_proud():
+    """A hull 3 mm larger a side than the true box stands 3 mm proud on average (its corners up to
+    3 mm x sqrt 3, in the 95th percentile), one of the true box's own size 0, and one smaller too
+    (inside the true solid counts 0: it is what the fingers meet first that matters)."""
+    import trimesh
+
+    from pwtf.twin.metrics import collision_excess
+
+    true = trimesh.creation.box([0.09, 0.055, 0.028])
+    for grow, expected in ((0.003, 3.0), (0.0, 0.0), (-0.003, 0.0)):
+        hull = trimesh.creation.box(np.array([0.09, 0.055, 0.028]) + 2 * grow).vertices
+        m = collision_excess([hull], true, 0.002)
+        assert m["collision_excess_mean_mm"] == pytest.approx(expected, abs=0.3), (grow, m)
+        assert expected - 0.3 <= m["collision_excess_p95_mm"] <= expected * 1.6 + 0.3, (grow, m)
