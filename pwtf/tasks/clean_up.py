@@ -21,6 +21,11 @@ from pwtf.tasks.state import SceneState
 
 DOWN_TOL = 0.004
 """The sponge's lowest corner at most this high above the table counts as down on it, metres."""
+GRIP_ABOVE = 0.008
+"""A pinch counts as holding the sponge only with the fingertips' centre at most this far (m) over
+its mid-height (:func:`pwtf.tasks.more_common.holding`): in the suite (clean_up_s1 seed 1, default
+twin) the planner closed 1.7 cm over it, on the 2.9 cm sponge's top edge; the twin's rigid hull
+held, the world's foam squeezed to 4.5 cm and slipped out of the fingers mid-carry."""
 
 
 @register_task
@@ -97,7 +102,7 @@ class CleanUp(Task):
         grasp = np.array([s[0], s[1], max(s[2] + hz, 0.016)])
         c = np.asarray(goal["spill_center"], float)
         d0 = max(goal["start_distance_xy"], 1e-6)
-        if not holding(state, goal["object"], grasp):
+        if not holding(state, goal["object"], grasp, GRIP_ABOVE):
             pushed = float(np.clip(1.0 - np.hypot(*(s[:2] - c)) / d0, 0.0, 1.0))
             return staged(False, 0.8 * approach(state, grasp, yaw_of(sp.quaternion)) + 0.2 * pushed, 0.0)
         rest = frame_height(goal, goal["object"])  # the frame's height with the sponge down

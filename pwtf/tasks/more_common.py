@@ -207,12 +207,13 @@ def approach(state: SceneState, grasp_point, axis_yaw: float | None = None, clea
     return float(np.clip(1.0 - cost / APPROACH_SCALE, 0.0, 0.999))
 
 
-def holding(state: SceneState, name: str, grasp_point) -> bool:
+def holding(state: SceneState, name: str, grasp_point, max_above: float | None = None) -> bool:
     """``name`` is pinched between both fingers (from opposite sides, :attr:`Contact.pinched`)
     with the fingers partly closed around ``grasp_point``. Contact alone is not enough: a hand, a
     single fingertip, or both fingertips on one flank of the object would count as a grasp and
-    move the task to its next stage early. A state without a robot reading (a hand-made test
-    state) counts the contact alone."""
+    move the task to its next stage early. ``max_above``: the grasp point between the fingertips
+    at most this far (m) above ``grasp_point`` (a pinch of a low object's top edge is not a hold).
+    A state without a robot reading (a hand-made test state) counts the contact alone."""
     r = state.robot
     if not state.touching(name, "robot"):
         return False
@@ -222,6 +223,8 @@ def holding(state: SceneState, name: str, grasp_point) -> bool:
     if not any(c.a == x and c.b == y and c.pinched for c in state.contacts):
         return False
     near = float(np.linalg.norm(np.asarray(r.ee_position) - np.asarray(grasp_point))) < HOLD_RADIUS
+    if max_above is not None and float(r.ee_position[2]) - float(grasp_point[2]) > max_above:
+        return False
     return bool(near and 0.002 < r.gripper_width < OPEN_WIDTH + 0.006)
 
 

@@ -108,3 +108,32 @@ def test_bound_goal_reads_the_sponge_in_a_twins_own_frame(worlds, client):
         assert np.allclose(t._measure(twin(st), bound), t._measure(st, world_bound), atol=1e-6)
         assert np.allclose(t._measure(st, world_bound), t._measure(st, g), atol=2e-3)
     assert t.progress(twin(down), bound) == t.progress(down, world_bound) == 1.0
+
+
+def test_a_pinch_of_the_sponges_top_edge_is_no_hold(worlds, client):
+    """Both fingers pinching the sponge with the fingertips' centre at its mid-height is a hold
+    (the carry stage); 1.7 cm higher, on the top edge of a sponge under 3 cm tall, it is not (in
+    the suite the twin's rigid sponge held there and the world's foam slipped out mid-carry)."""
+    import dataclasses
+
+    from pwtf.sim.robot import down_quat
+    from pwtf.tasks.clean_up import GRIP_ABOVE
+    from pwtf.tasks.more_common import APPROACH_W, HOLD_W, yaw_of
+    from pwtf.tasks.state import Contact, RobotState
+
+    t = get_task(TASK)
+    lw = load(worlds, 0, client)
+    g = lw.world.goal
+    start = capture(lw)
+    s = start.objects["sponge"]
+    hz = g["sponge_half_extents"][2]
+
+    def pinched_at(dz):
+        ee = [s.position[0], s.position[1], s.position[2] + hz + dz]
+        robot = RobotState(ee, list(down_quat(yaw_of(s.quaternion))), 0.05, [0.0] * 7)
+        pinch = Contact(*sorted(("sponge", "robot")), 20.0, 0.0, fingers=2, pinched=True)
+        return dataclasses.replace(start, robot=robot, contacts=[pinch])
+
+    assert t.progress(pinched_at(0.0), g) >= HOLD_W
+    assert t.progress(pinched_at(GRIP_ABOVE - 0.001), g) >= HOLD_W
+    assert t.progress(pinched_at(0.017), g) < APPROACH_W

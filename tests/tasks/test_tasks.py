@@ -251,7 +251,10 @@ def test_cucumber_on_the_rim_stays_out_in_a_twins_own_frames(worlds, client):
 
     def twin(state):
         b = state.objects["basket"]
-        objs = {**state.objects, "basket": ObjectState([*b.position[:2], b.position[2] + 0.017], b.quaternion)}
+        objs = {
+            **state.objects,
+            "basket": ObjectState([*b.position[:2], b.position[2] + 0.017], b.quaternion),
+        }
         return type(state)(objects=objs, joints=state.joints, contacts=state.contacts, robot=state.robot)
 
     assert not t.success(on_rim, g) and t.success(twin(on_rim), g)
