@@ -198,6 +198,13 @@ class TwinBuildConfig:
     """V-HACD maximum concavity: 0.05 keeps a dozen hulls (the default 0.0025 gives ~60-80)."""
     vhacd_resolution: int = 50_000
     """V-HACD voxels."""
+    fit_hulls: bool = False
+    """Replace each V-HACD hull by the convex hull of the closed mesh's vertices inside it
+    (:func:`fit_hulls`): V-HACD's hulls stand about a voxel of its own proud of the mesh (the
+    sponge's 1.2 mm a side). Off by default: with it, full on play_drum's default twins (layouts 0-3,
+    seeds 0-1) fell from 7/8 to 3/8 (on _s2 the planner's pinches of the thinner stick handle
+    closed on nothing), and the reconstructed meshes themselves run thin where a scan sees little
+    (pair_shoes_s0's uppers 2.7-3.6 cm wide against 3.9 true)."""
     static_collision: str = "mesh"
     """Collision of the ``static`` objects (which never move): 'mesh', the closed mesh itself as a
     concave triangle mesh (pybullet allows one on a body of mass 0, like the background's), or
@@ -423,7 +430,8 @@ def solid_from_surface(
     skirt: tuple[float, float] = (0.0, 0.0),
 ) -> Solid:
     """The solid under ``surface`` down to the table plane, by vertical ray parity (see module doc);
-    ``skirt``: (height, reach) for :func:`trim_skirt` (height 0: off).
+    ``skirt``: (height, reach) for :func:`trim_skirt` (height 0: off), for a solid standing on
+    the table with nothing on it.
     ``floor`` > 0: down to that height over the plane instead (what the object stands on).
     ``fill``: (points (N,3) table frame, height) pairs: the columns under the points' footprint
     (convex hull in the plane) are solid up to that height and empty above it (the seat of an
@@ -460,7 +468,10 @@ def solid_from_surface(
     if n > 1:
         occ = lab == (np.bincount(lab.ravel())[1:].argmax() + 1)
     occ = ndimage.binary_fill_holes(occ)
-    if skirt[0] > 0:
+    if skirt[0] > 0 and floor <= 0 and not fill:
+        # Not where objects stand on each other: the seat (fill, seat_margin) shapes those
+        # solids already, and trimming a plugged charger (unplug_charger, default twins: full
+        # 7/10 -> 3/9) loosened it in its seat.
         occ = trim_skirt(occ, voxel, *skirt)
     return Solid(occ, lo, voxel, T, solid_mesh(occ, lo, voxel, T, smooth))
 
@@ -645,6 +656,8 @@ def decompose(mesh_obj: Path, out_obj: Path, cfg: ReconstructConfig) -> tuple[st
         if not out_obj.is_file() or out_obj.stat().st_size == 0:
             hulls = [mesh.convex_hull]
         else:
+            if not cfg.fit_hulls:
+                return "vhacd", sum(1 for line in out_obj.read_text().splitlines() if line.startswith("o "))
             hulls = fit_hulls(obj_hulls(out_obj), np.asarray(mesh.vertices), cfg.voxel_m)
     else:
         hulls = [mesh.convex_hull]
