@@ -21,6 +21,11 @@ from pwtf.tasks.state import SceneState
 
 DOWN_TOL = 0.004
 """The sponge's lowest corner at most this high above the table counts as down on it, metres."""
+PLAN_DOWN_TOL = 0.0015
+"""The planner's goal (:meth:`CleanUp.plan_goal`): the sponge's lowest corner this close to the
+table. A rigid twin sponge set down reads about 1 mm; held in the world's fingers the foam sits
+higher in the grip: clean_up_s1 seed 1 stopped at the twin's 1.3 mm with the world's at 4.0 mm,
+a hair over :data:`DOWN_TOL`."""
 GRIP_ABOVE = 0.008
 """A pinch counts as holding the sponge only with the fingertips' centre at most this far (m) over
 its mid-height (:func:`pwtf.tasks.more_common.holding`): in the suite (clean_up_s1 seed 1, default
@@ -55,6 +60,11 @@ class CleanUp(Task):
         region = Region("spill", [c[0], c[1], 0.0002], [r, r, 0.0002])
         return Layout([spill.obj, sponge.obj] + [d.obj for d in extra], [region], goal)
 
+    def plan_goal(self, goal: dict) -> dict:
+        """The planner presses the sponge down to :data:`PLAN_DOWN_TOL` (the task asks
+        :data:`DOWN_TOL`)."""
+        return {**goal, "down_tol": PLAN_DOWN_TOL}
+
     def bind(self, goal: dict, start: SceneState) -> dict:
         """The sponge's frame height at the start: its box is given from its bottom (see
         :func:`pwtf.tasks.more_common.bind_frame_heights`). A reconstructed sponge's frame sits at
@@ -85,7 +95,7 @@ class CleanUp(Task):
 
     def success(self, state: SceneState, goal: dict) -> bool:
         gap, low = self._measure(state, goal)
-        return gap < 0.0 and low < DOWN_TOL
+        return gap < 0.0 and low < goal.get("down_tol", DOWN_TOL)
 
     def progress(self, state: SceneState, goal: dict) -> float:
         """Dense and staged: the open gripper comes down onto the sponge (a funnel distance over

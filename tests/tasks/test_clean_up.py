@@ -137,3 +137,25 @@ def test_a_pinch_of_the_sponges_top_edge_is_no_hold(worlds, client):
     assert t.progress(pinched_at(0.0), g) >= HOLD_W
     assert t.progress(pinched_at(GRIP_ABOVE - 0.001), g) >= HOLD_W
     assert t.progress(pinched_at(0.017), g) < APPROACH_W
+
+
+def test_the_planner_presses_the_sponge_down_further(worlds, client):
+    """A sponge over the spill with its lowest corner 3 mm up counts for the task (4 mm) and not
+    for the planner's goal (1.5 mm: a twin's rigid sponge reads lower than the world's held foam);
+    set down on the table it counts for both."""
+    from pwtf.tasks.clean_up import DOWN_TOL, PLAN_DOWN_TOL
+
+    t = get_task(TASK)
+    lw = load(worlds, 1, client)
+    g = lw.world.goal
+    plan = t.plan_goal(g)
+    c = np.asarray(g["spill_center"])
+    _put(lw, c, 0.003)
+    hovering = capture(lw)
+    assert PLAN_DOWN_TOL < t._measure(hovering, g)[1] < DOWN_TOL
+    assert t.success(hovering, g) and not t.success(hovering, plan)
+    assert t.progress(hovering, plan) < 1.0
+    _put(lw, c + [0.01, 0.0], 0.001, yaw=0.4)
+    lw.step(60)
+    down = capture(lw)
+    assert t.success(down, g) and t.success(down, plan)
