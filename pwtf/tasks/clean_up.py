@@ -21,11 +21,11 @@ from pwtf.tasks.state import SceneState
 
 DOWN_TOL = 0.004
 """The sponge's lowest corner at most this high above the table counts as down on it, metres."""
-PLAN_DOWN_TOL = 0.0015
+PLAN_DOWN_TOL = 0.0005
 """The planner's goal (:meth:`CleanUp.plan_goal`): the sponge's lowest corner this close to the
-table. A rigid twin sponge set down reads about 1 mm; held in the world's fingers the foam sits
-higher in the grip: clean_up_s1 seed 1 stopped at the twin's 1.3 mm with the world's at 4.0 mm,
-a hair over :data:`DOWN_TOL`."""
+table (a twin's rigid sponge resting on it reads 0, its frame height bound at the start). Held in
+the world's fingers the foam sits higher in the grip than the twin's sponge: clean_up_s1 seed 1
+stopped at the twin's 1.3 mm with the world's at 4.0 mm, a hair over :data:`DOWN_TOL`."""
 GRIP_ABOVE = 0.008
 """A pinch counts as holding the sponge only with the fingertips' centre at most this far (m) over
 its mid-height (:func:`pwtf.tasks.more_common.holding`): in the suite (clean_up_s1 seed 1, default
@@ -61,7 +61,7 @@ class CleanUp(Task):
         return Layout([spill.obj, sponge.obj] + [d.obj for d in extra], [region], goal)
 
     def plan_goal(self, goal: dict) -> dict:
-        """The planner presses the sponge down to :data:`PLAN_DOWN_TOL` (the task asks
+        """The planner sets the sponge down to :data:`PLAN_DOWN_TOL` (the task asks
         :data:`DOWN_TOL`)."""
         return {**goal, "down_tol": PLAN_DOWN_TOL}
 

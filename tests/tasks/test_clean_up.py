@@ -141,7 +141,7 @@ def test_a_pinch_of_the_sponges_top_edge_is_no_hold(worlds, client):
 
 def test_the_planner_presses_the_sponge_down_further(worlds, client):
     """A sponge over the spill with its lowest corner 3 mm up counts for the task (4 mm) and not
-    for the planner's goal (1.5 mm: a twin's rigid sponge reads lower than the world's held foam);
+    for the planner's goal (0.5 mm: a twin's rigid sponge reads lower than the world's held foam);
     set down on the table it counts for both."""
     from pwtf.tasks.clean_up import DOWN_TOL, PLAN_DOWN_TOL
 
