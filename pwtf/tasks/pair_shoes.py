@@ -81,6 +81,8 @@ for :data:`SET_DOWN_W`: let go at their edge (side 0.061 m against 0.06) it coun
 and not in the ground-truth world."""
 GRIP_HEIGHT = 0.027
 """Height (m) over the sole the fingers close at: mid-upper (the shoe is 4.5 cm tall)."""
+ASSET_FRAME_REST = 0.001
+"""Height (m) of a shoe asset's frame (at its sole) over the table once settled."""
 REST_TOL = 0.01
 """Height difference (m) between the pair's shoes under which both rest on the table."""
 TURN_STEP, MOVE_STEP = 0.2, 0.1
@@ -151,11 +153,11 @@ def _hand(state: SceneState) -> tuple[float, float, float | None]:
 
 
 def _grasp_point(state: SceneState, goal: dict, name: str) -> np.ndarray:
-    """Where the fingers close on shoe ``name``: :data:`GRIP_HEIGHT` over its sole, read from its
-    frame's start height (:func:`pwtf.tasks.more_common.frame_height`)."""
-    from pwtf.tasks.more_common import frame_height
-
-    lift = GRIP_HEIGHT - frame_height(goal, name)
+    """Where the fingers close on shoe ``name``: :data:`GRIP_HEIGHT` over its frame where that sits
+    as an asset's (at the sole, :data:`ASSET_FRAME_REST` up once settled), read from the frame's
+    own start height in a bound goal (:func:`pwtf.tasks.more_common.bind_frame_heights`)."""
+    rest = goal.get("frame_heights", {}).get(name)
+    lift = GRIP_HEIGHT if rest is None else GRIP_HEIGHT + ASSET_FRAME_REST - rest
     return np.asarray(state.objects[name].position, float) + [0.0, 0.0, lift]
 
 
