@@ -471,9 +471,36 @@ def solid_from_surface(
     if skirt[0] > 0 and floor <= 0 and not fill:
         # Not where objects stand on each other: the seat (fill, seat_margin) shapes those
         # solids already, and trimming a plugged charger (unplug_charger, default twins: full
-        # 7/10 -> 3/9) loosened it in its seat.
+        # 7/10 -> 3/9) loosened it in its seat. (The caller passes no skirt for touching
+        # objects either: :func:`touching_objects`.)
         occ = trim_skirt(occ, voxel, *skirt)
     return Solid(occ, lo, voxel, T, solid_mesh(occ, lo, voxel, T, smooth))
+
+
+def touching_objects(surfaces: list[trimesh.Trimesh], gap: float) -> set[int]:
+    """Indices of the ``surfaces`` (segmented object surfaces, table frame) that come within
+    ``gap`` of another's: touching objects (a charger in its power strip) keep their skirts
+    (:func:`trim_skirt`). Where the split between the two fails (unplug_charger_s1 and _s3 on the
+    default profile) the charger seems to stand on the table, and trimming it cost 3 of those
+    layouts' 4 trials."""
+    import open3d as o3d
+    import open3d.core as o3c
+
+    out: set[int] = set()
+    for j, b in enumerate(surfaces):
+        if not len(b.faces):
+            continue
+        scene = o3d.t.geometry.RaycastingScene()
+        scene.add_triangles(
+            o3c.Tensor(np.asarray(b.vertices, np.float32)), o3c.Tensor(np.asarray(b.faces, np.uint32))
+        )
+        for i in range(len(surfaces)):
+            if i == j or (i in out and j in out):
+                continue
+            a = np.asarray(surfaces[i].vertices, np.float32)
+            if len(a) and float(scene.compute_distance(o3c.Tensor(a)).numpy().min()) <= gap:
+                out |= {i, j}
+    return out
 
 
 def trim_skirt(occ: np.ndarray, voxel: float, height: float, reach: float) -> np.ndarray:
@@ -1363,6 +1390,7 @@ def build_twin(
                 None,
                 f"name an object of segment.movable / segment.targets in twin.build.{key}.<name>.object",
             )
+    touching = touching_objects([seg.object_mesh(k) for k in range(len(seg.objects))], cfg.voxel_m)
     for k, c in enumerate(seg.objects):
         t0 = time.perf_counter()
         surface = seg.object_mesh(k)
@@ -1391,7 +1419,7 @@ def build_twin(
             supports[k][0],
             fill,
             cfg.seat_margin,
-            (cfg.skirt_height_m, cfg.skirt_reach_m),
+            (0.0, 0.0) if k in touching else (cfg.skirt_height_m, cfg.skirt_reach_m),
         )
         if solid.volume <= 0 or len(solid.mesh.faces) == 0:
             raise StageError(

@@ -169,3 +169,16 @@ def test_fitted_hulls_sit_on_the_mesh():
     probe = trimesh.creation.icosphere(subdivisions=3, radius=1.0).vertices
     reach = (probe @ fitted.vertices.T).max(axis=1)
     assert reach.min() > 0.028
+
+
+def test_touching_objects_keep_their_skirts():
+    """A charger whose surface meets its power strip's (the segmentation splits one TSDF mesh, so
+    they share vertices) is touching it, and neither is trimmed; a sponge 5 cm off is not."""
+    strip = trimesh.creation.box([0.2, 0.05, 0.035])
+    strip.apply_translation([0.5, 0.0, 0.0175])
+    charger = trimesh.creation.box([0.04, 0.03, 0.024])
+    charger.apply_translation([0.5, 0.0, 0.035 + 0.012])
+    sponge = trimesh.creation.box([0.09, 0.055, 0.028])
+    sponge.apply_translation([0.5, 0.1, 0.014])
+    assert R.touching_objects([strip, charger, sponge], 0.002) == {0, 1}
+    assert R.touching_objects([sponge], 0.002) == set()
