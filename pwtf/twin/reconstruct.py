@@ -1390,7 +1390,10 @@ def build_twin(
                 None,
                 f"name an object of segment.movable / segment.targets in twin.build.{key}.<name>.object",
             )
-    touching = touching_objects([seg.object_mesh(k) for k in range(len(seg.objects))], cfg.voxel_m)
+    touching = touching_objects(
+        [seg.object_mesh(k) if c.kind != "color" else trimesh.Trimesh() for k, c in enumerate(seg.objects)],
+        cfg.voxel_m,
+    )
     for k, c in enumerate(seg.objects):
         t0 = time.perf_counter()
         surface = seg.object_mesh(k)
