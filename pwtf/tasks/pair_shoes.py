@@ -194,18 +194,11 @@ def _sizes(goal: dict) -> dict[str, tuple[float, float]]:
     return out
 
 
-def _target(state: SceneState, goal: dict, keep: str, mover: str, sign: float) -> np.ndarray:
+def _target(state: SceneState, keep: str, sign: float) -> np.ndarray:
     """The mover's spot beside ``keep``: ``sign`` +1 on its left (a left shoe's place beside its
-    right shoe), -1 on its right (a right shoe's place beside its left shoe), at the height the
-    mover's frame rests at on the table (a bound goal's frame height), not the partner's: in the
-    suite the twin's fingers lifted a shoe's partner with it (pair_shoes_s3 seed 1, _s4 seed 0),
-    the spot rose 12 cm with it, and the planner held the pair there for 25 steps."""
+    right shoe), -1 on its right (a right shoe's place beside its left shoe)."""
     k = state.objects[keep]
-    spot = np.asarray(k.position, float) + rot(k.quaternion) @ [0.0, sign * SPACING, 0.0]
-    rest = goal.get("frame_heights", {}).get(mover)
-    if rest is not None:
-        spot[2] = rest
-    return spot
+    return np.asarray(k.position, float) + rot(k.quaternion) @ [0.0, sign * SPACING, 0.0]
 
 
 def _blocked(state: SceneState, goal: dict, spot: np.ndarray, yaw: float, mover: str, skip) -> bool:
@@ -241,11 +234,11 @@ def _plan(state: SceneState, goal: dict, k: int) -> _Plan:
         if holding(state, mover, _grasp_point(state, goal, mover)):
             turn = yaw_of(state.objects[keep].quaternion) - yaw_of(state.objects[mover].quaternion)
             ways = sorted(_turns(turn), key=lambda t: (_wrist_over(None if q7 is None else q7 - t), abs(t)))
-            return _Plan(mover, keep, _target(state, goal, keep, mover, sign), True, ways[0], 0.0)
+            return _Plan(mover, keep, _target(state, keep, sign), True, ways[0], 0.0)
     best = None
     for keep, mover, sign in movers:
         m = state.objects[mover]
-        target = _target(state, goal, keep, mover, sign)
+        target = _target(state, keep, sign)
         axis = yaw_of(m.quaternion)
         turn = yaw_of(state.objects[keep].quaternion) - axis
         move = float(np.hypot(*(np.asarray(m.position[:2]) - target[:2])))

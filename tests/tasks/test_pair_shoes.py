@@ -407,20 +407,3 @@ def test_bound_goal_grasps_a_twins_shoe_at_mid_upper():
     assert t.progress(twin(mid), twin_bound) == pytest.approx(t.progress(mid, world_bound), abs=1e-9)
     assert t.progress(twin(mid), twin_bound) > t.progress(twin(top), twin_bound)
     assert t.progress(twin(top), g) > t.progress(twin(mid), g)  # unbound: the top edge wins
-
-
-def test_a_lifted_partner_does_not_lift_the_spot():
-    """The twin's fingers lifted a shoe's partner with it (pair_shoes_s3 seed 1): the pair 12 cm
-    up, side by side. The spot is where the mover's frame rests on the table (bound goal), so
-    coming down with the pair scores higher than holding it up there (the spot used to rise with
-    the partner, and the planner held the pair up for 25 steps)."""
-    t, g = get_task(TASK), _shoe_goal()
-    start = {"shoe_0_left": (0.5, 0.0, 0.001, 0.0), "shoe_0_right": (0.5, -0.1, 0.001, 0.0), **FAR}
-    bound = t.bind(g, _hand_state(start))
-
-    def pair_at(z):
-        shoes = {"shoe_0_left": (0.5, 0.0, z, 0.0), "shoe_0_right": (0.5, -0.1, z, 0.0), **FAR}
-        return _hand_state(shoes, "shoe_0_left", 0.0)
-
-    assert t.progress(pair_at(0.03), bound) > t.progress(pair_at(0.12), bound)
-    assert t.progress(pair_at(0.12), g) >= t.progress(pair_at(0.03), g)  # unbound: as before
