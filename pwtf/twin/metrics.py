@@ -221,8 +221,7 @@ def collision_excess(hulls: list[np.ndarray], gt: trimesh.Trimesh, voxel: float,
     the mean of their distance to the true surface where they lie outside the true solid (0
     inside), mm. What the fingers meet first: a hull 6 mm proud a side of a sponge 5.4 cm wide
     leaves the open hand (8 cm) 7 mm to spare where the true sponge leaves 13."""
-    import open3d as o3d
-    import open3d.core as o3c
+    from pwtf.mesh.metrics import point_to_surface
 
     meshes = [trimesh.convex.convex_hull(h) for h in hulls if len(h) >= 4]
     if not meshes:
@@ -233,12 +232,7 @@ def collision_excess(hulls: list[np.ndarray], gt: trimesh.Trimesh, voxel: float,
         [trimesh.sample.sample_surface(mh, int(n), seed=0)[0] for mh, n in zip(meshes, counts)]
     )
     occ, _, _ = true_solid(gt, pts, voxel)
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3c.Tensor(np.asarray(gt.vertices, np.float32)), o3c.Tensor(np.asarray(gt.faces, np.uint32))
-    )
-    dist = scene.compute_distance(o3c.Tensor(pts.astype(np.float32))).numpy()
-    proud = np.where(occ, 0.0, dist) * 1000
+    proud = np.where(occ, 0.0, point_to_surface(pts, gt)) * 1000
     return {
         "collision_excess_p95_mm": float(np.percentile(proud, 95)),
         "collision_excess_mean_mm": float(proud.mean()),

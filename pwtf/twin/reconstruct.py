@@ -483,22 +483,12 @@ def touching_objects(surfaces: list[trimesh.Trimesh], gap: float) -> set[int]:
     (:func:`trim_skirt`). Where the split between the two fails (unplug_charger_s1 and _s3 on the
     default profile) the charger seems to stand on the table, and trimming it cost 3 of those
     layouts' 4 trials."""
-    import open3d as o3d
-    import open3d.core as o3c
-
     out: set[int] = set()
     for j, b in enumerate(surfaces):
-        if not len(b.faces):
-            continue
-        scene = o3d.t.geometry.RaycastingScene()
-        scene.add_triangles(
-            o3c.Tensor(np.asarray(b.vertices, np.float32)), o3c.Tensor(np.asarray(b.faces, np.uint32))
-        )
-        for i in range(len(surfaces)):
-            if i == j or (i in out and j in out):
+        for i, a in enumerate(surfaces):
+            if i == j or (i in out and j in out) or not len(a.vertices):
                 continue
-            a = np.asarray(surfaces[i].vertices, np.float32)
-            if len(a) and float(scene.compute_distance(o3c.Tensor(a)).numpy().min()) <= gap:
+            if float(_distance(b, np.asarray(a.vertices)).min()) <= gap:
                 out |= {i, j}
     return out
 
@@ -1390,10 +1380,12 @@ def build_twin(
                 None,
                 f"name an object of segment.movable / segment.targets in twin.build.{key}.<name>.object",
             )
-    touching = touching_objects(
-        [seg.object_mesh(k) if c.kind != "color" else trimesh.Trimesh() for k, c in enumerate(seg.objects)],
-        cfg.voxel_m,
-    )
+    touching = set()
+    if cfg.skirt_height_m > 0:
+        solids = [
+            seg.object_mesh(k) if c.kind != "color" else trimesh.Trimesh() for k, c in enumerate(seg.objects)
+        ]
+        touching = touching_objects(solids, cfg.voxel_m)
     for k, c in enumerate(seg.objects):
         t0 = time.perf_counter()
         surface = seg.object_mesh(k)
